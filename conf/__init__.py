@@ -1,0 +1,1 @@
+# Hydra configuration of oversight_rl (shipped as the package oversight_rl.conf).

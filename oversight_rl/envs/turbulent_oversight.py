@@ -1,0 +1,265 @@
+"""The turbulent-oversight simulator as a batched TorchRL environment."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from oversight_rl.params import ModelParams
+from oversight_rl.recommender import NominalRecommender
+from oversight_rl.simulator import AI, HUMAN, REWARD_COMPONENTS, SimState, Simulator
+
+ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
+
+
+class TurbulentOversightEnv(EnvBase):
+    """Batched simulator of human oversight of a turbulent AI (spec sections 2 to 5).
+
+    Every path steps in vectorised tensor operations; one ``step`` is one decision interval of
+    ``decision_interval`` (five microsteps at baseline). The action is the physical control
+    ``(a, e, nu)`` in ``[0, action_max] x [0, effort_max] x [0, switch_rate_max]``; an action
+    outside that box raises ``ValueError``.
+
+    Observation keys (public): ``t``, ``quality`` (X), ``regime`` (0 Human, 1 AI),
+    ``incident_counts`` (N^S, N^A), ``recommendation`` (the raw AI recommendation
+    ``a*(t, X) + R`` when the AI is in charge, 0 in Human mode), ``incident_ages`` and
+    ``incident_mask`` (ages at the decision epoch of the incidents of the last interval, per
+    channel, padded). Under ``info`` (never for a learner): true ``intensity``, the
+    ``recommendation_error`` R, the quadratic variation ``qv``, the eight
+    ``reward_components`` (they sum to the reward), ``human_time``, ``human_effort`` and
+    ``switches`` of the interval, and ``invalid`` for paths that broke a simulator bound.
+
+    Common random numbers: the noise of path ``i`` depends only on the seed (``set_seed``),
+    ``path_ids[i]``, the number of episodes the path has started since the seed was set, and the
+    microstep, never on the actions.
+
+    Args:
+        params: model parameters (baseline if None).
+        batch_size: number of paths.
+        initial_regime: 0 (Human), 1 (AI), ``"split"`` (first half Human, second half AI) or a
+            tensor of per-path regimes; each reset restores the path's assigned regime unless the
+            reset tensordict carries an ``initial_regime`` entry, which reassigns it.
+        path_ids: the noise identities of the paths (``arange(batch_size)`` by default).
+        seed: initial seed of the noise streams.
+        dtype: float32 (default) or float64.
+        device: torch device.
+        recommender: a prebuilt :class:`NominalRecommender` (built or loaded from cache if None).
+        max_reported_incidents: padded length of the per-channel incident-age report.
+
+    Examples:
+        >>> env = TurbulentOversightEnv(batch_size=4, initial_regime=1, seed=0)
+        >>> td = env.reset()
+        >>> td["action"] = torch.zeros(4, 3)
+        >>> env.step(td)["next", "reward"].shape
+        torch.Size([4, 1])
+    """
+
+    batch_locked = True
+
+    def __init__(
+        self,
+        params: ModelParams | None = None,
+        batch_size: int = 1,
+        initial_regime: int | str | torch.Tensor = AI,
+        path_ids: torch.Tensor | None = None,
+        seed: int = 0,
+        dtype: torch.dtype = torch.float32,
+        device: torch.device | str = "cpu",
+        recommender: NominalRecommender | None = None,
+        max_reported_incidents: int = 8,
+    ) -> None:
+        if int(batch_size) < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        n = int(batch_size)
+        super().__init__(device=device, batch_size=torch.Size([n]))
+        self.params = params if params is not None else ModelParams()
+        self.sim = Simulator(self.params, recommender, dtype, device, max_reported_incidents)
+        self.dtype = dtype
+        self.initial_regime = self._regimes(initial_regime, n)
+        if path_ids is None:
+            path_ids = torch.arange(n)
+        if path_ids.shape != (n,):
+            raise ValueError(f"path_ids must have shape ({n},), got {tuple(path_ids.shape)}")
+        self.path_ids = path_ids.long().to(self.device)
+        self._state: SimState | None = None
+        self._make_specs()
+        self._set_seed(seed)
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        p, n, dt = self.params, self.batch_size, self.dtype
+        size = self.sim.max_reported_incidents
+
+        def scalar(**kw):
+            return Unbounded(shape=(*n, 1), dtype=dt, device=self.device, **kw)
+
+        info = Composite(
+            intensity=Unbounded(shape=(*n, 2), dtype=dt, device=self.device),
+            recommendation_error=scalar(),
+            qv=scalar(),
+            reward_components=Unbounded(
+                shape=(*n, len(REWARD_COMPONENTS)), dtype=dt, device=self.device
+            ),
+            human_time=scalar(),
+            human_effort=scalar(),
+            switches=scalar(),
+            invalid=Binary(n=1, shape=(*n, 1), dtype=torch.bool, device=self.device),
+            shape=n,
+            device=self.device,
+        )
+        self.observation_spec = Composite(
+            t=Bounded(0.0, p.horizon, shape=(*n, 1), dtype=dt, device=self.device),
+            quality=scalar(),
+            regime=Categorical(2, shape=(*n, 1), device=self.device),
+            incident_counts=Bounded(
+                0.0, float("inf"), shape=(*n, 2), dtype=dt, device=self.device
+            ),
+            recommendation=scalar(),
+            incident_ages=Bounded(
+                0.0, p.decision_interval, shape=(*n, 2, size), dtype=dt, device=self.device
+            ),
+            incident_mask=Binary(n=size, shape=(*n, 2, size), dtype=torch.bool,
+                                 device=self.device),
+            info=info,
+            shape=n,
+            device=self.device,
+        )
+        self.action_spec = Bounded(
+            low=torch.zeros(*n, 3, dtype=dt),
+            high=torch.tensor([p.action_max, p.effort_max, p.switch_rate_max], dtype=dt).expand(
+                *n, 3
+            ),
+            shape=(*n, 3),
+            dtype=dt,
+            device=self.device,
+        )
+        self.reward_spec = Unbounded(shape=(*n, 1), dtype=dt, device=self.device)
+        flag = Categorical(2, shape=(*n, 1), dtype=torch.bool, device=self.device)
+        self.done_spec = Composite(
+            done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=n, device=self.device
+        )
+
+    # ------------------------------------------------------------------ EnvBase hooks
+    def _set_seed(self, seed: int | None) -> None:
+        self.seed = 0 if seed is None else int(seed)
+        # the next reset of a path starts episode 0 of the new seed's streams
+        self._next_episode = torch.zeros(self.batch_size, dtype=torch.long, device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None
+        if tensordict is not None:
+            if "_reset" in tensordict.keys():
+                mask = tensordict.get("_reset").reshape(self.batch_size)
+            if "initial_regime" in tensordict.keys():
+                regime = self._regimes(tensordict.get("initial_regime").reshape(-1), self.numel())
+                self.initial_regime = torch.where(
+                    mask if mask is not None else True, regime, self.initial_regime
+                )
+        if self._state is None or mask is None:
+            mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)
+        fresh = self.sim.initial_state(
+            self.path_ids, self.initial_regime, self.seed, episode=self._next_episode
+        )
+        self._next_episode = torch.where(mask, self._next_episode + 1, self._next_episode)
+        self._state = fresh if self._state is None or mask.all() else self._state.where(
+            mask, fresh
+        )
+        return self._observation(self._state, outcome=None)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        state = self._state
+        if state is None:
+            raise RuntimeError("TurbulentOversightEnv.step called before reset")
+        if bool((state.microstep >= self.sim.steps_per_episode).any()):
+            raise RuntimeError(
+                "TurbulentOversightEnv.step called on paths that reached the horizon; "
+                "reset them first (the '_reset' mask, or step_and_maybe_reset)"
+            )
+        action = tensordict.get("action").to(self.dtype)
+        self._check_action(action)
+        self._state, outcome = self.sim.advance(state, action)
+        return self._observation(self._state, outcome)
+
+    # ------------------------------------------------------------------ helpers
+    def _check_action(self, action: torch.Tensor) -> None:
+        spec = self.action_spec
+        bad = ~torch.isfinite(action) | (action < spec.space.low) | (action > spec.space.high)
+        if bool(bad.any()):
+            column = int(bad.any(0).nonzero()[0])
+            lo, hi = float(spec.space.low[..., column].min()), float(spec.space.high[..., column].max())
+            values = action[..., column][bad[..., column]]
+            raise ValueError(
+                f"action component {column} ({ACTION_FIELDS[column]}) out of its box "
+                f"[{lo:g}, {hi:g}] on {int(bad[..., column].sum())} path(s), e.g. "
+                f"{float(values[0]):g}; the env does not clip actions"
+            )
+
+    def _regimes(self, regime: int | str | torch.Tensor, n: int) -> torch.Tensor:
+        if isinstance(regime, str):
+            if regime != "split":
+                raise ValueError(f"initial_regime must be 0, 1, 'split' or a tensor, got {regime!r}")
+            out = torch.full((n,), AI, dtype=torch.long)
+            out[: n // 2] = HUMAN
+        else:
+            out = torch.as_tensor(regime, dtype=torch.long).expand(n).clone()
+        if not bool(((out == HUMAN) | (out == AI)).all()):
+            raise ValueError(f"initial_regime entries must be 0 (Human) or 1 (AI), got {out.unique()}")
+        return out.to(self.device)
+
+    def _observation(self, state: SimState, outcome) -> TensorDictBase:
+        n, dtype, sim = self.batch_size, self.dtype, self.sim
+        p = self.params
+        t = state.microstep.to(dtype) * p.microstep
+        if outcome is None:
+            zeros = torch.zeros(*n, 1, dtype=dtype, device=self.device)
+            size = sim.max_reported_incidents
+            ages = torch.zeros(*n, 2, size, dtype=dtype, device=self.device)
+            mask = torch.zeros(*n, 2, size, dtype=torch.bool, device=self.device)
+            effort = torch.where(state.regime == HUMAN, 0.0, p.ai_effort).to(dtype)
+            intensity = sim.intensity(state.excitation, effort)
+            components = torch.zeros(*n, len(REWARD_COMPONENTS), dtype=dtype, device=self.device)
+            human_time = human_effort = switches = zeros
+            reward = None
+        else:
+            ages, mask, intensity = outcome.incident_ages, outcome.incident_mask, outcome.intensity
+            components = outcome.reward_components
+            human_time = outcome.human_time[:, None]
+            human_effort = outcome.human_effort[:, None]
+            switches = outcome.switches[:, None]
+            reward = components.sum(-1, keepdim=True)
+        done = (state.microstep >= sim.steps_per_episode)[:, None]
+        source = {
+            "t": t[:, None],
+            "quality": state.x[:, None],
+            "regime": state.regime[:, None],
+            "incident_counts": state.counts,
+            "recommendation": torch.where(state.regime == AI, state.recommendation, 0.0)[:, None],
+            "incident_ages": ages,
+            "incident_mask": mask,
+            "info": {
+                "intensity": intensity,
+                "recommendation_error": state.r[:, None],
+                "qv": state.qv[:, None],
+                "reward_components": components,
+                "human_time": human_time,
+                "human_effort": human_effort,
+                "switches": switches,
+                "invalid": state.invalid[:, None],
+            },
+            "done": done,
+            "terminated": done,
+            "truncated": torch.zeros_like(done),
+        }
+        if reward is not None:
+            source["reward"] = reward
+        return TensorDict(source, batch_size=n, device=self.device)
+
+    @property
+    def state(self) -> SimState:
+        """The simulator state of every path (read-only by convention; tensors are replaced
+        at each step, never modified in place)."""
+        if self._state is None:
+            raise RuntimeError("the environment has not been reset yet")
+        return self._state

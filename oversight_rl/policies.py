@@ -1,0 +1,52 @@
+"""Fixed benchmark policies: pure AI and constant controls.
+
+A policy is any callable that reads a tensordict of observations and writes ``"action"``
+(physical controls ``(a, e, nu)``); TorchRL modules qualify. ``starts`` lists the initial
+regimes for which the policy is meaningful.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+
+from oversight_rl.config import STARTS
+
+
+class ConstantPolicy:
+    """Commits the same ``(a, e, nu)`` at every decision epoch.
+
+    Examples:
+        >>> policy = ConstantPolicy(action=0.4, effort=0.5, switch_rate=0.0)
+        >>> policy.starts
+        ('ai_start', 'human_start')
+    """
+
+    starts: tuple[str, ...] = tuple(STARTS)
+
+    def __init__(self, action: float = 0.5, effort: float = 0.5, switch_rate: float = 0.0):
+        self.controls = (float(action), float(effort), float(switch_rate))
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        reference = tensordict.get("quality")
+        action = torch.tensor(self.controls, dtype=reference.dtype, device=reference.device)
+        return tensordict.set("action", action.expand(*tensordict.batch_size, 3))
+
+    def __repr__(self) -> str:
+        a, e, nu = self.controls
+        return f"{type(self).__name__}(action={a}, effort={e}, switch_rate={nu})"
+
+
+class PureAIPolicy(ConstantPolicy):
+    """The pure-AI benchmark: start under the AI and never switch (``I = 1``, ``nu = 0``).
+
+    The committed human action and effort are never used; they are set to zero.
+    """
+
+    starts = ("ai_start",)
+
+    def __init__(self) -> None:
+        super().__init__(action=0.0, effort=0.0, switch_rate=0.0)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"

@@ -1,0 +1,174 @@
+"""TorchRL transforms: the public Hawkes filter bank and the 46-number policy observation.
+
+:class:`HawkesFilterBank` rebuilds the exponential filters
+``Z^{k,j}_t = sum_{type-j incidents s < t} exp(-beta_k (t - s))`` from the incident ages an
+environment reports at each step, so it works on any environment that reports incident times
+(padded ages plus a mask). :class:`PolicyObservation` assembles the observation vector
+``O = (t, X, I, Z (S first), N^S, N^A, 1{I=1} a_raw)`` of spec section 5.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms.utils import _get_reset
+
+from oversight_rl.params import ModelParams
+
+
+def filter_update(
+    filters: torch.Tensor,
+    elapsed: torch.Tensor,
+    ages: torch.Tensor,
+    mask: torch.Tensor,
+    rates: torch.Tensor,
+) -> torch.Tensor:
+    """One step of the filter recursion ``Z <- Z e^{-beta dt} + sum_s e^{-beta age_s}``.
+
+    Args:
+        filters: ``[..., C, K]`` filters at the previous epoch.
+        elapsed: ``[..., 1]`` time since the previous epoch.
+        ages: ``[..., C, S]`` ages (at the new epoch) of the incidents since the previous one.
+        mask: ``[..., C, S]`` which age slots hold an incident.
+        rates: ``[K]`` filter rates.
+    """
+    out = filters * torch.exp(-elapsed[..., None] * rates)
+    hits = mask.nonzero(as_tuple=True)
+    if hits[0].numel():
+        gains = torch.exp(-ages[hits][:, None] * rates)
+        out = out.index_put(hits[:-1], gains, accumulate=True)
+    return out
+
+
+class HawkesFilterBank(Transform):
+    """Exponential filter bank of observed incident times, as a TorchRL transform.
+
+    At each step the filters decay over the elapsed time (read from ``time_key`` in the current
+    and the next tensordict) and gain ``exp(-beta_k age)`` for each reported incident. A reset
+    path starts again from zero filters. With ``enabled=False`` the output keeps its shape and
+    stays zero (the "unfiltered" learners).
+
+    Args:
+        rates: the filter rates ``beta_k`` (default: the spec's grid ``k / 4``, ``k = 1..20``).
+        ages_key: padded incident ages ``[..., C, S]`` reported by the environment.
+        mask_key: which age slots hold an incident.
+        time_key: the decision time ``[..., 1]``.
+        out_key: where the ``[..., C, K]`` filters are written.
+        enabled: compute the filters (True) or keep them at zero (False).
+
+    Examples:
+        >>> from torchrl.envs import TransformedEnv
+        >>> from oversight_rl.envs import TurbulentOversightEnv
+        >>> env = TransformedEnv(TurbulentOversightEnv(batch_size=4), HawkesFilterBank())
+        >>> env.reset()["filters"].shape
+        torch.Size([4, 2, 20])
+    """
+
+    def __init__(
+        self,
+        rates: Sequence[float] | torch.Tensor | None = None,
+        ages_key: str = "incident_ages",
+        mask_key: str = "incident_mask",
+        time_key: str = "t",
+        out_key: str = "filters",
+        enabled: bool = True,
+    ) -> None:
+        super().__init__(in_keys=[ages_key, mask_key, time_key], out_keys=[out_key])
+        if rates is None:
+            rates = ModelParams().filter_rates
+        rates = torch.as_tensor(rates, dtype=torch.float64)
+        if rates.ndim != 1 or rates.numel() == 0 or not bool((rates > 0).all()):
+            raise ValueError(f"rates must be a non-empty 1-D sequence of positive numbers, got {rates}")
+        self.register_buffer("rates", rates)
+        self.ages_key, self.mask_key, self.time_key, self.out_key = (
+            ages_key, mask_key, time_key, out_key,
+        )
+        self.enabled = bool(enabled)
+
+    def _shape(self, ages: torch.Tensor) -> tuple[int, ...]:
+        return (*ages.shape[:-1], self.rates.numel())
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        ages = next_tensordict.get(self.ages_key)
+        previous = tensordict.get(self.out_key, default=None)
+        if previous is None:
+            previous = torch.zeros(self._shape(ages), dtype=ages.dtype, device=ages.device)
+        if not self.enabled:
+            return next_tensordict.set(self.out_key, torch.zeros_like(previous))
+        elapsed = next_tensordict.get(self.time_key) - tensordict.get(self.time_key)
+        filters = filter_update(
+            previous, elapsed, ages, next_tensordict.get(self.mask_key),
+            self.rates.to(ages.dtype),
+        )
+        return next_tensordict.set(self.out_key, filters)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        ages = tensordict_reset.get(self.ages_key)
+        zeros = torch.zeros(self._shape(ages), dtype=ages.dtype, device=ages.device)
+        previous = tensordict.get(self.out_key, default=None) if tensordict is not None else None
+        if previous is None or not self.enabled:
+            return tensordict_reset.set(self.out_key, zeros)
+        reset = _get_reset("_reset", tensordict)
+        keep = ~reset.reshape(*reset.shape[: ages.dim() - 2], 1, 1)
+        return tensordict_reset.set(self.out_key, torch.where(keep, previous, zeros))
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        ages_spec = observation_spec[self.ages_key]
+        observation_spec[self.out_key] = Unbounded(
+            shape=self._shape(ages_spec), dtype=ages_spec.dtype, device=ages_spec.device
+        )
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError(
+            "HawkesFilterBank is a recursion over a trajectory: use it inside a TransformedEnv "
+            "(or call filter_update on stored trajectories)"
+        )
+
+
+class PolicyObservation(Transform):
+    """Concatenates the public observation pieces into the policy's observation vector.
+
+    The order is the spec's: ``(t, X, I, filters (C x K, channel S first), N^S, N^A,
+    masked raw recommendation)``, 46 numbers at baseline.
+
+    Args:
+        in_keys: the pieces, in order (the defaults match :class:`TurbulentOversightEnv` with a
+            :class:`HawkesFilterBank` in front).
+        out_key: the observation key.
+    """
+
+    DEFAULT_KEYS = ("t", "quality", "regime", "filters", "incident_counts", "recommendation")
+
+    def __init__(self, in_keys: Sequence[str] = DEFAULT_KEYS, out_key: str = "observation"):
+        super().__init__(in_keys=list(in_keys), out_keys=[out_key])
+
+    def _pieces(self, tensordict: TensorDictBase, batch_dims: int) -> torch.Tensor:
+        values = [tensordict.get(key) for key in self.in_keys]
+        dtype = next(v.dtype for v in values if v.is_floating_point())
+        return torch.cat([v.flatten(batch_dims).to(dtype) for v in values], dim=-1)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return next_tensordict.set(
+            self.out_keys[0], self._pieces(next_tensordict, next_tensordict.batch_dims)
+        )
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        batch = observation_spec.shape
+        size, dtype = 0, None
+        for key in self.in_keys:
+            spec = observation_spec[key]
+            size += int(torch.Size(spec.shape[len(batch):]).numel())
+            if spec.dtype.is_floating_point:
+                dtype = dtype or spec.dtype
+        observation_spec[self.out_keys[0]] = Unbounded(
+            shape=(*batch, size), dtype=dtype, device=observation_spec.device
+        )
+        return observation_spec
