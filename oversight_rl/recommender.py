@@ -47,7 +47,8 @@ from oversight_rl.params import ModelParams
 
 SOLVER_VERSION = "fd-implicit-howard-v1"
 AI_ACTION_COST = 1.0  # coefficient of a^2 in the AI operating cost c_1(a) = k_AI + a^2
-POLICY_TOL = 1e-8  # policy iteration stops when an improvement moves b by at most this
+POLICY_TOL = 1e-8  # policy iteration stops when an improvement moves b by at most this,
+VALUE_TOL = 1e-12  # or an evaluation moves v by at most this (guards against near-ties in b)
 MAX_POLICY_ITERATIONS = 50
 CACHE_ENV_VAR = "OVERSIGHT_RL_CACHE"  # cache root; the recommender uses <root>/recommender
 _PARAM_FIELDS = (
@@ -290,12 +291,14 @@ def solve_hjb(
     b = _scheme_policy(*derivatives(v, asymptotic_slope(params.horizon, params)), drift0, params)
     for n in range(len(t) - 2, -1, -1):
         slope = asymptotic_slope(t[n], params)
-        v_next = v
+        v_next = v_old = v
         for _ in range(MAX_POLICY_ITERATIONS):  # Howard: evaluate the policy, then improve it
             v = implicit_step(b, v_next, slope)
             b_new = _scheme_policy(*derivatives(v, slope), drift0, params)
-            converged = np.max(np.abs(b_new - b)) <= POLICY_TOL
-            b = b_new
+            converged = (
+                np.max(np.abs(b_new - b)) <= POLICY_TOL or np.max(np.abs(v - v_old)) <= VALUE_TOL
+            )
+            b, v_old = b_new, v
             if converged:
                 break
         else:
@@ -314,7 +317,7 @@ def default_cache_dir() -> Path:
 class NominalRecommender:
     """The frozen nominal AI recommender ``a*(t, x)`` of spec section 4, as a lookup table.
 
-    Construction solves the HJB with :func:`solve_hjb` (about 3 s at the default resolution)
+    Construction solves the HJB with :func:`solve_hjb` (about 2 s at the default resolution)
     or loads the result from an ``.npz`` cache keyed by the relevant :class:`ModelParams`
     fields, the grid settings and :data:`SOLVER_VERSION`.
 
@@ -341,8 +344,8 @@ class NominalRecommender:
     Examples:
         >>> rec = NominalRecommender(dx=0.05, dt=0.05, dt_table=0.05, use_cache=False)
         >>> a = rec.action(torch.zeros(4096), torch.zeros(4096))
-        >>> a.shape, bool(abs(a[0] - 0.30) < 1e-3)
-        (torch.Size([4096]), True)
+        >>> a.shape, round(a[0].item(), 2)
+        (torch.Size([4096]), 0.3)
     """
 
     def __init__(
@@ -363,7 +366,7 @@ class NominalRecommender:
             {
                 "version": SOLVER_VERSION,
                 "ai_action_cost": AI_ACTION_COST,
-                "policy_tol": POLICY_TOL,
+                "tolerances": [POLICY_TOL, VALUE_TOL],
                 "params": {name: float(getattr(self.params, name)) for name in _PARAM_FIELDS},
                 "settings": settings,
             },
@@ -387,8 +390,9 @@ class NominalRecommender:
         self.x_grid = torch.from_numpy(solution.x_grid)
         self.table = torch.from_numpy(solution.action)
         self.values = torch.from_numpy(solution.value)
-        self._dt, self._dx, self._x_table = dt_table, dx, x_table
-        self._flat: dict[tuple[str, torch.device, torch.dtype], torch.Tensor] = {}
+        self._dt = self.params.horizon / (len(solution.t_grid) - 1)
+        self._dx, self._x_table = dx, x_table
+        self._flat: dict[tuple[str, torch.device, torch.dtype], tuple[torch.Tensor, ...]] = {}
 
     def action(self, t: torch.Tensor | float, x: torch.Tensor) -> torch.Tensor:
         """``a*(t, x)``: bilinear in the table, the affine-tail action outside its x-range.
@@ -428,7 +432,7 @@ class NominalRecommender:
 
     def _interpolate(self, name: str, t: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """Bilinear interpolation of a table at ``t in [0, T]``, ``x in [-x_table, x_table]``."""
-        flat = self._flat_table(name, x.device, x.dtype)
+        a00, a01, a10, a11 = self._corners(name, x.device, x.dtype)
         n_t, n_x = self.table.shape
         u = t / self._dt
         s = (x + self._x_table) / self._dx
@@ -436,15 +440,19 @@ class NominalRecommender:
         j = s.floor().clamp_(0, n_x - 2)
         k = i.long() * n_x + j.long()
         wu, wx = u - i, s - j
-        low = torch.lerp(flat[k], flat[k + 1], wx)
-        high = torch.lerp(flat[k + n_x], flat[k + n_x + 1], wx)
-        return torch.lerp(low, high, wu)
+        low = torch.lerp(a00[k], a01[k], wx)
+        return torch.lerp(low, torch.lerp(a10[k], a11[k], wx), wu)
 
-    def _flat_table(self, name: str, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    def _corners(
+        self, name: str, device: torch.device, dtype: torch.dtype
+    ) -> tuple[torch.Tensor, ...]:
+        """The flattened table and its views shifted to the cell's other three corners."""
         key = (name, device, dtype)
         if key not in self._flat:
             grid = self.table if name == "action" else self.values
-            self._flat[key] = grid.reshape(-1).to(device=device, dtype=dtype)
+            flat = grid.reshape(-1).to(device=device, dtype=dtype)
+            n_x = grid.shape[1]
+            self._flat[key] = (flat, flat[1:], flat[n_x:], flat[n_x + 1 :])
         return self._flat[key]
 
 

@@ -154,8 +154,8 @@ class TurbulentOversightEnv(EnvBase):
                 mask = tensordict.get("_reset").reshape(self.batch_size)
             if "initial_regime" in tensordict.keys():
                 regime = self._regimes(tensordict.get("initial_regime").reshape(-1), self.numel())
-                self.initial_regime = torch.where(
-                    mask if mask is not None else True, regime, self.initial_regime
+                self.initial_regime = (
+                    regime if mask is None else torch.where(mask, regime, self.initial_regime)
                 )
         if self._state is None or mask is None:
             mask = torch.ones(self.batch_size, dtype=torch.bool, device=self.device)

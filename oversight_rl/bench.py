@@ -1,0 +1,405 @@
+"""Throughput benchmarks of the simulator stack.
+
+    python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
+        [--decisions 160] [--repeats 3] [--warmup 10] [--profile-decisions 20]
+        [--seed 2024] [--threads N] [--json PATH]
+
+``sim`` runs the pure-AI policy (initial regime AI, ``nu = 0``) through four layers and reports
+path-microsteps per second (paths x microsteps per decision x decisions):
+
+    (a) ``Simulator.advance`` in a loop on plain tensors,
+    (b) the raw ``TurbulentOversightEnv`` (``env.step`` + ``step_mdp``, fixed action tensor),
+    (c) the transformed env of ``evaluation.make_env`` (filter bank + policy observation) with
+        the ``PureAIPolicy`` call,
+    (d) ``Evaluator(...).run(PureAIPolicy())`` end to end (construction included; always a full
+        horizon).
+
+Layers (a) to (c) are timed from the reset state, after one short warm-up run (``--warmup``
+decisions); (d) is warmed up by a 2-path evaluation. Every run uses the same seed, so each repeat
+and each layer simulates the same paths. Then "where the time goes" for the largest batch: a
+``torch.profiler`` table of the raw simulator, a split of ``Simulator.advance`` into its noise
+draws, its incident candidates and the rest (the microstep loop and the incident report), and the
+per-decision TensorDict / transform / policy overhead of the env layers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections import defaultdict
+
+import torch
+from torchrl.envs.utils import step_mdp
+
+from oversight_rl.config import DTYPES
+from oversight_rl.envs import TurbulentOversightEnv
+from oversight_rl.evaluation import Evaluator, make_env
+from oversight_rl.params import ModelParams
+from oversight_rl.policies import PureAIPolicy
+from oversight_rl.recommender import NominalRecommender
+from oversight_rl.simulator import AI
+
+LAYERS = {
+    "a": "(a) Simulator.advance",
+    "b": "(b) TurbulentOversightEnv",
+    "c": "(c) make_env + policy",
+    "d": "(d) Evaluator.run",
+}
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _machine() -> dict:
+    cpu = platform.processor() or ""
+    with contextlib.suppress(OSError), open("/proc/cpuinfo") as f:
+        cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    import torchrl
+
+    return {
+        "platform": platform.platform(),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "torch_interop_threads": torch.get_num_interop_threads(),
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "torchrl": torchrl.__version__,
+    }
+
+
+class _Timers:
+    """Accumulates wall time spent in wrapped methods of individual objects."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+
+    @contextlib.contextmanager
+    def wrap(self, obj, name: str, label: str):
+        """Time ``obj.name`` (an instance attribute shadows the class method; removed after)."""
+        original = getattr(obj, name)
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds[label] += time.perf_counter() - t0
+
+        obj.__dict__[name] = timed
+        try:
+            yield
+        finally:
+            del obj.__dict__[name]
+
+
+# ---------------------------------------------------------------------------------- the layers
+class _Setup:
+    """The objects of one (batch, dtype) measurement, built once and reused by every repeat."""
+
+    def __init__(self, params, recommender, n: int, dtype: torch.dtype, seed: int) -> None:
+        self.params, self.recommender, self.n, self.dtype, self.seed = (
+            params, recommender, n, dtype, seed,
+        )
+        common = {"seed": seed, "dtype": dtype, "recommender": recommender}
+        self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, **common)
+        self.full = make_env(params, n, AI, **common)
+        self.action = torch.zeros(n, 3, dtype=dtype)
+        self.policy = PureAIPolicy()
+
+    def run(self, layer: str, decisions: int) -> float:
+        """Seconds of ``decisions`` decisions of ``layer`` (from the reset state; (d): a whole
+        evaluation, construction included)."""
+        with torch.no_grad():
+            if layer == "d":
+                t0 = time.perf_counter()
+                Evaluator(self.params, paths=self.n, seed=self.seed, starts=["ai_start"],
+                          dtype=self.dtype, progress=False).run(self.policy)
+                return time.perf_counter() - t0
+            env = self.raw if layer in "ab" else self.full
+            env.set_seed(self.seed)
+            td = env.reset()
+            if layer == "a":
+                sim, state, action = env.sim, env.state, self.action
+                t0 = time.perf_counter()
+                for _ in range(decisions):
+                    state, _ = sim.advance(state, action)
+            elif layer == "b":
+                t0 = time.perf_counter()
+                for _ in range(decisions):
+                    td.set("action", self.action)
+                    td = step_mdp(env.step(td))
+            else:
+                t0 = time.perf_counter()
+                for _ in range(decisions):
+                    td = step_mdp(env.step(self.policy(td)))
+            return time.perf_counter() - t0
+
+    def warm_up(self, layer: str, decisions: int) -> None:
+        if layer == "d":
+            with torch.no_grad():
+                Evaluator(self.params, paths=2, seed=self.seed, starts=["ai_start"],
+                          dtype=self.dtype, progress=False).run(self.policy)
+        else:
+            self.run(layer, decisions)
+
+
+def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int) -> dict:
+    p = setup.params
+    full = p.decisions_per_episode
+    timed = full if layer == "d" else decisions
+    setup.warm_up(layer, min(warmup, decisions))
+    seconds = [setup.run(layer, decisions) for _ in range(repeats)]
+    per_decision = [s / timed for s in seconds]
+    best, median = min(per_decision), statistics.median(per_decision)
+    return {
+        "layer": layer,
+        "name": LAYERS[layer],
+        "batch": setup.n,
+        "dtype": str(setup.dtype).removeprefix("torch."),
+        "decisions": timed,
+        "seconds": seconds,
+        "s_per_horizon_best": best * full,
+        "s_per_horizon_median": median * full,
+        "ms_per_decision_best": best * 1e3,
+        "ms_per_decision_median": median * 1e3,
+        "path_microsteps_per_s_best": setup.n * p.microsteps_per_decision / best,
+        "path_microsteps_per_s_median": setup.n * p.microsteps_per_decision / median,
+    }
+
+
+# ---------------------------------------------------------------------------------- where the time goes
+def profile_simulator(setup: _Setup, decisions: int, top: int = 15) -> dict:
+    """``torch.profiler`` (CPU) of ``decisions`` raw ``Simulator.advance`` calls."""
+    from torch.profiler import ProfilerActivity, profile
+
+    env = setup.raw
+    env.set_seed(setup.seed)
+    env.reset()
+    sim, state = env.sim, env.state
+    with torch.no_grad(), profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(decisions):
+            state, _ = sim.advance(state, setup.action)
+    events = [e for e in prof.key_averages() if e.self_cpu_time_total > 0]
+    total_us = sum(e.self_cpu_time_total for e in events)
+    events.sort(key=lambda e: e.self_cpu_time_total, reverse=True)
+    ops = [
+        {"op": e.key, "self_cpu_ms": e.self_cpu_time_total / 1e3, "calls": e.count,
+         "share": e.self_cpu_time_total / total_us}
+        for e in events[:top]
+    ]
+    return {"decisions": decisions, "self_cpu_ms_total": total_us / 1e3, "top_ops": ops}
+
+
+def split_advance(setup: _Setup, decisions: int) -> dict:
+    """Per-decision ms of ``Simulator.advance`` and of its noise draws and candidates, timed by
+    calling ``noise_draws`` and ``_candidates`` directly on each decision's state."""
+    env = setup.raw
+    env.set_seed(setup.seed)
+    env.reset()
+    sim, state, action = env.sim, env.state, setup.action
+    t = defaultdict(float)
+    with torch.no_grad():
+        for _ in range(decisions):
+            t0 = time.perf_counter()
+            noise = sim.noise_draws(state, action[:, 2])
+            t1 = time.perf_counter()
+            sim._candidates(state, noise.candidate_counts)
+            t2 = time.perf_counter()
+            state, _ = sim.advance(state, action)
+            t3 = time.perf_counter()
+            t["noise_draws"] += t1 - t0
+            t["candidates"] += t2 - t1
+            t["advance"] += t3 - t2
+    ms = {k: v / decisions * 1e3 for k, v in t.items()}
+    ms["microstep_loop_and_report"] = ms["advance"] - ms["noise_draws"] - ms["candidates"]
+    return ms
+
+
+def env_overhead(setup: _Setup, decisions: int) -> dict:
+    """Per-decision ms of the pieces of an env step, for the raw (b) and full (c) env."""
+    out = {}
+    for layer, env in (("b", setup.raw), ("c", setup.full)):
+        base = env if layer == "b" else env.base_env
+        timers = _Timers()
+        with contextlib.ExitStack() as stack, torch.no_grad():
+            stack.enter_context(timers.wrap(base.sim, "advance", "Simulator.advance"))
+            stack.enter_context(timers.wrap(base, "_check_action", "env._check_action"))
+            stack.enter_context(timers.wrap(base, "_observation", "env._observation (TensorDict)"))
+            stack.enter_context(timers.wrap(base, "_step", "base env._step"))
+            if layer == "c":
+                for transform in env.transform:
+                    stack.enter_context(
+                        timers.wrap(transform, "_step", f"{type(transform).__name__}._step")
+                    )
+            env.set_seed(setup.seed)
+            td = env.reset()
+            s = timers.seconds
+            for _ in range(decisions):
+                t0 = time.perf_counter()
+                if layer == "b":
+                    td.set("action", setup.action)
+                else:
+                    td = setup.policy(td)
+                t1 = time.perf_counter()
+                td = env.step(td)
+                t2 = time.perf_counter()
+                td = step_mdp(td)
+                t3 = time.perf_counter()
+                s["policy" if layer == "c" else "set action"] += t1 - t0
+                s["env.step"] += t2 - t1
+                s["step_mdp"] += t3 - t2
+        ms = {k: v / decisions * 1e3 for k, v in timers.seconds.items()}
+        base_step = ms.pop("base env._step")
+        ms["env._step rest"] = (
+            base_step - ms["Simulator.advance"] - ms["env._check_action"]
+            - ms["env._observation (TensorDict)"]
+        )
+        transform_names = [k for k in ms if k.endswith("._step")]
+        ms["EnvBase.step machinery"] = (
+            ms.pop("env.step") - base_step - sum(ms[k] for k in transform_names)
+        )
+        ms["total"] = sum(ms.values())
+        ms["total - Simulator.advance"] = ms["total"] - ms["Simulator.advance"]
+        order = ["policy", "set action", "Simulator.advance", "env._check_action",
+                 "env._observation (TensorDict)", "env._step rest", *transform_names,
+                 "EnvBase.step machinery", "step_mdp", "total", "total - Simulator.advance"]
+        out[layer] = {k: ms[k] for k in order if k in ms}
+    return out
+
+
+# ---------------------------------------------------------------------------------- report
+def _print_table(rows: list[dict]) -> None:
+    head = (f"{'layer':<27} {'batch':>6} {'dtype':>8} {'s/horizon':>10} {'median':>8} "
+            f"{'path-microsteps/s':>18} {'overhead ms/dec':>16}")
+    print(head)
+    print("-" * len(head))
+    previous = None
+    for r in rows:
+        if previous is not None and previous["batch"] == r["batch"] and r["layer"] != "a":
+            overhead = f"{r['ms_per_decision_best'] - previous['ms_per_decision_best']:+.2f}"
+        else:
+            overhead = "-"
+        r["overhead_ms_per_decision"] = None if overhead == "-" else float(overhead)
+        print(f"{r['name']:<27} {r['batch']:>6} {r['dtype']:>8} {r['s_per_horizon_best']:>10.3f} "
+              f"{r['s_per_horizon_median']:>8.3f} {r['path_microsteps_per_s_best']:>18,.0f} "
+              f"{overhead:>16}")
+        previous = r
+    print("s/horizon: best of the repeats (median next to it), scaled to a full horizon; "
+          "path-microsteps/s from the best;\noverhead: best ms per decision minus the previous "
+          "layer's at the same batch.")
+
+
+def _print_where(where: dict) -> None:
+    prof = where["profile"]
+    print(f"\ntorch.profiler, raw simulator, {prof['decisions']} decisions: "
+          f"self CPU total {prof['self_cpu_ms_total']:.1f} ms")
+    print(f"  {'op':<32} {'self CPU ms':>12} {'share':>7} {'calls':>7}")
+    for op in prof["top_ops"]:
+        print(f"  {op['op']:<32} {op['self_cpu_ms']:>12.2f} {op['share']:>7.1%} {op['calls']:>7}")
+
+    split = where["advance_split"]
+    print("\nSimulator.advance split, ms per decision:")
+    if "error" in split:
+        print(f"  unavailable: {split['error']}")
+    else:
+        total = split["advance"]
+        for k in ("noise_draws", "candidates", "microstep_loop_and_report", "advance"):
+            print(f"  {k:<28} {split[k]:>9.2f}  {split[k] / total:>6.1%}")
+        print("  (noise_draws and _candidates timed by calling them directly on each decision's "
+              "state; the rest is advance minus both)")
+
+    for layer, ms in where["env_overhead"].items():
+        print(f"\n{LAYERS[layer]}: ms per decision")
+        for k, v in ms.items():
+            print(f"  {k:<32} {v:>9.2f}")
+
+
+def bench_sim(args: argparse.Namespace) -> dict:
+    params = ModelParams()
+    dtype = DTYPES[args.dtype]
+    full = params.decisions_per_episode
+    if not 1 <= args.decisions <= full:
+        raise SystemExit(f"--decisions must be in [1, {full}], got {args.decisions}")
+    if args.repeats < 1:
+        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    machine = _machine()
+    config = {
+        "batches": args.batch, "dtype": args.dtype, "decisions": args.decisions,
+        "decisions_per_episode": full, "microsteps_per_decision": params.microsteps_per_decision,
+        "repeats": args.repeats, "warmup_decisions": args.warmup, "seed": args.seed,
+        "profile_decisions": args.profile_decisions,
+    }
+    print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
+    print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
+    print(f"torch {machine['torch']} threads {machine['torch_threads']} (interop "
+          f"{machine['torch_interop_threads']}), torchrl {machine['torchrl']}, "
+          f"python {machine['python']}")
+    print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
+          f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
+          f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}\n")
+
+    started = time.perf_counter()
+    recommender = NominalRecommender(params)
+    rows, setup = [], None
+    for n in args.batch:
+        setup = _Setup(params, recommender, n, dtype, args.seed)
+        for layer in LAYERS:
+            rows.append(measure(setup, layer, args.decisions, args.repeats, args.warmup))
+            print(f"  measured {rows[-1]['name']} at batch {n}", file=sys.stderr, flush=True)
+    print()
+    _print_table(rows)
+
+    setup = setup if setup.n == max(args.batch) else _Setup(
+        params, recommender, max(args.batch), dtype, args.seed
+    )
+    decisions = min(args.profile_decisions, full)
+    where = {"batch": setup.n, "decisions": decisions, "profile": profile_simulator(setup, decisions)}
+    try:
+        where["advance_split"] = split_advance(setup, decisions)
+    except (AttributeError, TypeError, ValueError) as err:  # simulator internals may change
+        where["advance_split"] = {"error": f"{type(err).__name__}: {err}"}
+    where["env_overhead"] = env_overhead(setup, decisions)
+    print(f"\nwhere the time goes (batch {setup.n}, {args.dtype}, first {decisions} decisions)")
+    _print_where(where)
+
+    elapsed = time.perf_counter() - started
+    print(f"\nbenchmark wall time {elapsed:.1f} s")
+    result = {"machine": machine, "config": config, "results": rows, "where": where,
+              "wall_s": elapsed}
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=2)
+        print(f"wrote {args.json}")
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(prog="python -m oversight_rl.bench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("sim", help="simulator throughput through the env layers")
+    sim.add_argument("--batch", type=int, nargs="+", default=[1024, 4096], help="batch sizes")
+    sim.add_argument("--dtype", choices=sorted(DTYPES), default="float32")
+    sim.add_argument("--decisions", type=int, default=160,
+                     help="decisions per timed run of layers (a)-(c) (160: a full horizon)")
+    sim.add_argument("--repeats", type=int, default=3, help="timed runs (best and median)")
+    sim.add_argument("--warmup", type=int, default=10, help="decisions of the warm-up run")
+    sim.add_argument("--profile-decisions", type=int, default=20,
+                     help="decisions of the 'where the time goes' section")
+    sim.add_argument("--seed", type=int, default=2024)
+    sim.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's)")
+    sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    sim.set_defaults(func=bench_sim)
+    args = parser.parse_args(argv)
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,129 @@
+"""The filter-bank and policy-observation transforms, with the checks TorchRL applies to its own."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from helpers import constant_action
+from tensordict import TensorDict
+from torchrl.envs import Compose, SerialEnv, TransformedEnv
+from torchrl.envs.utils import check_env_specs, step_mdp
+
+from oversight_rl.params import ModelParams
+from oversight_rl.transforms import HawkesFilterBank, PolicyObservation
+
+RATES = torch.tensor(ModelParams().filter_rates)
+
+
+def _policy(td):
+    n = td.batch_size.numel()
+    return td.set("action", constant_action(n, 0.5, 0.0, 0.0).reshape(*td.batch_size, 3))
+
+
+def _brute_force(times: list[tuple[int, int, float]], n: int, t: float) -> torch.Tensor:
+    """Z^{k,j}(t) = sum over type-j incidents s < t of exp(-beta_k (t - s))."""
+    z = torch.zeros(n, 2, len(RATES), dtype=torch.float64)
+    for path, channel, s in times:
+        z[path, channel] += torch.exp(-RATES * (t - s))
+    return z
+
+
+def test_filter_bank_equals_brute_force_sum(make_env):
+    env = TransformedEnv(make_env(batch_size=16, initial_regime=1, seed=4), HawkesFilterBank())
+    td = env.reset()
+    times = []
+    for _ in range(60):
+        td = env.step(_policy(td))
+        nxt = td["next"]
+        t = nxt["t"][0, 0].item()
+        for path, channel, slot in nxt["incident_mask"].nonzero().tolist():
+            times.append((path, channel, t - nxt["incident_ages"][path, channel, slot].item()))
+        td = step_mdp(td)
+    assert len(times) > 30
+    torch.testing.assert_close(td["filters"], _brute_force(times, 16, t), rtol=1e-10, atol=1e-12)
+    # the public bank, restricted to the active rates, is the simulator's own Markov state
+    base = env.base_env
+    active = torch.as_tensor(base.sim.kernel.active)
+    torch.testing.assert_close(td["filters"][..., active], base.state.z, rtol=1e-10, atol=1e-12)
+
+
+def test_disabled_filter_bank_is_zero_with_same_shape(make_env):
+    env = TransformedEnv(make_env(batch_size=4, seed=4), HawkesFilterBank(enabled=False))
+    td = env.rollout(40, _policy)
+    assert td["next", "filters"].shape == (4, 40, 2, 20)
+    assert (td["next", "filters"] == 0).all() and td["next", "incident_mask"].any()
+
+
+def test_specs_standalone_compose_and_batched(make_env):
+    check_env_specs(TransformedEnv(make_env(batch_size=5), HawkesFilterBank()))
+    env = TransformedEnv(make_env(batch_size=5), Compose(HawkesFilterBank(), PolicyObservation()))
+    check_env_specs(env)
+    assert env.observation_spec["observation"].shape == (5, 46)
+
+
+def test_serial_env_of_transformed_envs(make_env):
+    """Batched twice ([2, 3]): the transform works on any leading batch shape."""
+    env = SerialEnv(
+        2, lambda: TransformedEnv(make_env(batch_size=3), Compose(HawkesFilterBank(), PolicyObservation()))
+    )
+    check_env_specs(env)
+    td = env.rollout(20, _policy)
+    assert td["next", "observation"].shape == (2, 3, 20, 46)
+    env.close()
+
+
+def test_transform_on_serial_env(make_env):
+    env = TransformedEnv(SerialEnv(2, lambda: make_env(batch_size=3)), HawkesFilterBank())
+    check_env_specs(env)
+    env.close()
+
+
+def test_partial_reset_zeroes_only_reset_paths(make_env):
+    env = TransformedEnv(make_env(batch_size=6, seed=2), HawkesFilterBank())
+    td = env.reset()
+    for _ in range(80):
+        td = step_mdp(env.step(_policy(td)))
+    assert (td["filters"].flatten(1).abs().sum(-1) > 0).all()
+    before = td["filters"].clone()
+    reset = torch.tensor([True, False, True, False, False, False])[:, None]
+    out = env.reset(td.set("_reset", reset))
+    assert (out["filters"][reset.squeeze(-1)] == 0).all()
+    torch.testing.assert_close(out["filters"][~reset.squeeze(-1)], before[~reset.squeeze(-1)])
+
+
+def test_standalone_step_and_errors():
+    """Used without an environment: one recursion step from two tensordicts."""
+    bank = HawkesFilterBank(rates=[0.5, 2.0])
+    previous = TensorDict({"t": torch.zeros(2, 1), "filters": torch.ones(2, 2, 2)}, [2])
+    ages = torch.tensor([[[0.01, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.02, 0.03]]])
+    mask = torch.tensor([[[True, False], [False, False]], [[False, False], [True, True]]])
+    nxt = TensorDict({"t": torch.full((2, 1), 0.05), "incident_ages": ages, "incident_mask": mask}, [2])
+    out = bank._step(previous, nxt)["filters"]
+    rates = torch.tensor([0.5, 2.0])
+    expected = torch.exp(-rates * 0.05).expand(2, 2, 2).clone()
+    expected[0, 0] += torch.exp(-rates * 0.01)
+    expected[1, 1] += torch.exp(-rates * 0.02) + torch.exp(-rates * 0.03)
+    torch.testing.assert_close(out, expected)
+    with pytest.raises(RuntimeError, match="TransformedEnv"):
+        bank(nxt)
+    with pytest.raises(ValueError, match="rates"):
+        HawkesFilterBank(rates=[0.5, -1.0])
+
+
+def test_policy_observation_order(make_env):
+    env = TransformedEnv(make_env(batch_size=8, initial_regime="split", seed=1),
+                         Compose(HawkesFilterBank(), PolicyObservation()))
+    td = env.reset()
+    for _ in range(30):
+        td = step_mdp(env.step(_policy(td)))
+    obs = td["observation"]
+    assert obs.shape == (8, 46)
+    torch.testing.assert_close(obs[:, 0], td["t"][:, 0])
+    torch.testing.assert_close(obs[:, 1], td["quality"][:, 0])
+    torch.testing.assert_close(obs[:, 2], td["regime"][:, 0].to(obs.dtype))
+    torch.testing.assert_close(obs[:, 3:23], td["filters"][:, 0])  # state channel first
+    torch.testing.assert_close(obs[:, 23:43], td["filters"][:, 1])
+    torch.testing.assert_close(obs[:, 43:45], td["incident_counts"])
+    torch.testing.assert_close(obs[:, 45], td["recommendation"][:, 0])
+    human = td["regime"][:, 0] == 0
+    assert (obs[human, 45] == 0).all() and (obs[~human, 45] != 0).all()
