@@ -1,0 +1,120 @@
+"""The evaluator, the fixed policies, the Hydra entry point and its configs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import warnings
+
+import pytest
+import torch
+from hydra import compose, initialize_config_module
+
+from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation import Evaluator, paired_contrast
+from oversight_rl.params import ModelParams
+from oversight_rl.policies import ConstantPolicy, PureAIPolicy
+
+SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "conditional_effort",
+          "switches", "incidents", "burst_pct", "reward_components", "invalid_paths", "n_paths"}
+
+
+@pytest.fixture
+def evaluator(recommender):
+    return Evaluator(ModelParams(), paths=128, seed=5, recommender=recommender, progress=False)
+
+
+def test_records_objective_equals_rewards_and_components(evaluator):
+    records = evaluator.run(ConstantPolicy(0.4, 0.5, 1.0))
+    assert set(records) == {"ai_start", "human_start"}
+    for r in records.values():
+        torch.testing.assert_close(r["objective"], r["reward"], rtol=1e-6, atol=1e-4)
+        torch.testing.assert_close(r["objective"], r["reward_components"].sum(-1))
+        torch.testing.assert_close(r["volatility"] ** 2 * 8.0, r["qv"])
+        assert (r["human_effort"] <= r["human_time"] + 1e-9).all()
+
+
+def test_pure_ai_has_only_ai_start_and_no_human_time(evaluator):
+    records = evaluator.run(PureAIPolicy())
+    assert list(records) == ["ai_start"]
+    summary = evaluator.summarise(records)["ai_start"]
+    assert set(summary) == SCHEMA and summary["n_paths"] == 128
+    assert summary["human_time_pct"]["mean"] == 0.0 and summary["switches"]["mean"] == 0.0
+    assert summary["objective"]["ci_low"] < summary["objective"]["mean"] < summary["objective"]["ci_high"]
+
+
+def test_common_noise_makes_policies_paired(evaluator):
+    """Same seed, same paths: a policy against itself differs by exactly zero; two policies
+    give a paired contrast whose interval is narrower than the unpaired one."""
+    first = evaluator.run(ConstantPolicy(0.5, 0.5, 0.0))
+    again = evaluator.run(ConstantPolicy(0.5, 0.5, 0.0))
+    for s in first:
+        assert torch.equal(first[s]["objective"], again[s]["objective"])
+    other = evaluator.run(ConstantPolicy(0.6, 0.5, 0.0))
+    contrast = paired_contrast(other, first)["human_start"]
+    unpaired_se = (other["human_start"]["objective"].var() / 128
+                   + first["human_start"]["objective"].var() / 128).sqrt().item()
+    assert contrast["se"] < 0.5 * unpaired_se
+
+
+def test_invalid_paths_are_excluded_counted_and_warned(recommender):
+    evaluator = Evaluator(ModelParams(candidate_capacity=3), paths=256, seed=1,
+                          recommender=recommender, progress=False)
+    records = evaluator.run(PureAIPolicy())
+    invalid = int(records["ai_start"]["invalid"].sum())
+    assert 0 < invalid < 256
+    with pytest.warns(RuntimeWarning, match="invalid"):
+        summary = evaluator.summarise(records)["ai_start"]
+    assert summary["invalid_paths"] == invalid and summary["n_paths"] == 256 - invalid
+
+
+def _compose(overrides):
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        return compose(config_name="evaluate", overrides=overrides)
+
+
+def test_every_policy_config_composes():
+    for policy in ("pure_ai", "constant"):
+        cfg = _compose([f"policy={policy}"])
+        assert cfg.env.params.horizon == 8.0 and cfg.eval.paths == 4096
+
+
+def test_cli_override_reaches_the_params(tmp_path):
+    cfg = _compose(["eval.paths=16", "eval.progress=false", "env.params.excitation_scale=1.5"])
+    assert cfg.env.params.excitation_scale == 1.5
+    summary = evaluate(cfg, tmp_path)
+    assert json.loads((tmp_path / "summary.json").read_text())["ai_start"]["n_paths"] == 16
+    assert summary["ai_start"]["objective"]["mean"] < 0
+    info = json.loads((tmp_path / "run_info.json").read_text())
+    assert info["seed"] == cfg.eval.seed and "torchrl" in info["versions"]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [("env.params.delta=-1", "delta"), ("eval.paths=1", "eval.paths"),
+     ("eval.starts=[nowhere]", "eval.starts"), ("env.dtype=float16", "env.dtype")],
+)
+def test_bad_config_fails_with_clear_message(tmp_path, override, message):
+    with pytest.raises(ValueError, match=message):
+        evaluate(_compose([override, "eval.paths=16"] if "paths" not in override else [override]),
+                 tmp_path)
+
+
+def test_multirun_over_a_parameter(tmp_path):
+    """``--multirun`` sweeps a model parameter; each job writes its own summary."""
+    cmd = [sys.executable, "-m", "oversight_rl.evaluate", "--multirun", "policy=constant",
+           "eval.paths=16", "eval.progress=false", "env.params.excitation_scale=0.5,1.5",
+           f"hydra.sweep.dir={tmp_path}"]
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    summaries = sorted(tmp_path.glob("*/summary.json"))
+    assert len(summaries) == 2
+    incidents = [json.loads(s.read_text())["ai_start"]["incidents"]["mean"] for s in summaries]
+    assert incidents[0] != incidents[1]
+
+
+def test_burst_needs_three_incidents_within_one_time_unit(evaluator):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        records = evaluator.run(PureAIPolicy())["ai_start"]
+    assert not records["burst"][records["incidents"] < 3].any()
