@@ -30,7 +30,6 @@ import json
 import os
 import platform
 import statistics
-import sys
 import time
 from collections import defaultdict
 
@@ -273,25 +272,21 @@ def env_overhead(setup: _Setup, decisions: int) -> dict:
 
 
 # ---------------------------------------------------------------------------------- report
-def _print_table(rows: list[dict]) -> None:
-    head = (f"{'layer':<27} {'batch':>6} {'dtype':>8} {'s/horizon':>10} {'median':>8} "
-            f"{'path-microsteps/s':>18} {'overhead ms/dec':>16}")
-    print(head)
-    print("-" * len(head))
-    previous = None
-    for r in rows:
-        if previous is not None and previous["batch"] == r["batch"] and r["layer"] != "a":
-            overhead = f"{r['ms_per_decision_best'] - previous['ms_per_decision_best']:+.2f}"
-        else:
-            overhead = "-"
-        r["overhead_ms_per_decision"] = None if overhead == "-" else float(overhead)
-        print(f"{r['name']:<27} {r['batch']:>6} {r['dtype']:>8} {r['s_per_horizon_best']:>10.3f} "
-              f"{r['s_per_horizon_median']:>8.3f} {r['path_microsteps_per_s_best']:>18,.0f} "
-              f"{overhead:>16}")
-        previous = r
-    print("s/horizon: best of the repeats (median next to it), scaled to a full horizon; "
-          "path-microsteps/s from the best;\noverhead: best ms per decision minus the previous "
-          "layer's at the same batch.")
+_HEAD = (f"{'layer':<27} {'batch':>6} {'dtype':>8} {'s/horizon':>10} {'median':>8} "
+         f"{'path-microsteps/s':>18} {'overhead ms/dec':>16}")
+
+
+def _print_row(row: dict, previous: dict | None) -> None:
+    """One table line (printed as soon as it is measured); sets the row's overhead."""
+    row["overhead_ms_per_decision"] = (
+        row["ms_per_decision_best"] - previous["ms_per_decision_best"]
+        if previous is not None and previous["batch"] == row["batch"] else None
+    )
+    overhead = row["overhead_ms_per_decision"]
+    overhead = "-" if overhead is None else f"{overhead:+.2f}"
+    print(f"{row['name']:<27} {row['batch']:>6} {row['dtype']:>8} "
+          f"{row['s_per_horizon_best']:>10.3f} {row['s_per_horizon_median']:>8.3f} "
+          f"{row['path_microsteps_per_s_best']:>18,.0f} {overhead:>16}", flush=True)
 
 
 def _print_where(where: dict) -> None:
@@ -325,8 +320,8 @@ def bench_sim(args: argparse.Namespace) -> dict:
     full = params.decisions_per_episode
     if not 1 <= args.decisions <= full:
         raise SystemExit(f"--decisions must be in [1, {full}], got {args.decisions}")
-    if args.repeats < 1:
-        raise SystemExit(f"--repeats must be >= 1, got {args.repeats}")
+    if args.repeats < 1 or args.warmup < 0 or args.profile_decisions < 1:
+        raise SystemExit("--repeats and --profile-decisions must be >= 1, --warmup >= 0")
     if args.threads:
         torch.set_num_threads(args.threads)
     machine = _machine()
@@ -343,18 +338,22 @@ def bench_sim(args: argparse.Namespace) -> dict:
           f"python {machine['python']}")
     print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
           f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
-          f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}\n")
+          f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}")
 
     started = time.perf_counter()
     recommender = NominalRecommender(params)
+    print()
+    print(_HEAD)
+    print("-" * len(_HEAD), flush=True)
     rows, setup = [], None
     for n in args.batch:
         setup = _Setup(params, recommender, n, dtype, args.seed)
         for layer in LAYERS:
             rows.append(measure(setup, layer, args.decisions, args.repeats, args.warmup))
-            print(f"  measured {rows[-1]['name']} at batch {n}", file=sys.stderr, flush=True)
-    print()
-    _print_table(rows)
+            _print_row(rows[-1], rows[-2] if len(rows) > 1 else None)
+    print("s/horizon: best of the repeats (median next to it), scaled to a full horizon; "
+          "path-microsteps/s from the best;\noverhead: best ms per decision minus the previous "
+          "layer's at the same batch.")
 
     setup = setup if setup.n == max(args.batch) else _Setup(
         params, recommender, max(args.batch), dtype, args.seed

@@ -38,7 +38,6 @@ class SimState:
     x: torch.Tensor  # project quality X
     r: torch.Tensor  # recommendation error R
     z: torch.Tensor  # active filters Z^{k,j}, [n, 2, K_active]
-    excitation: torch.Tensor  # H^j = sum_k w_k Z^{k,j}, [n, 2]
     recommendation: torch.Tensor  # raw AI recommendation a*(t, X) + R
     regime: torch.Tensor  # 0 Human, 1 AI (long)
     counts: torch.Tensor  # incident counts N^S, N^A, [n, 2]
@@ -56,6 +55,51 @@ class SimState:
             m = mask.view(-1, *([1] * (mine.dim() - 1)))
             merged[f.name] = torch.where(m, theirs, mine)
         return SimState(**merged)
+
+
+class RecommenderLookup:
+    """``a*(t_m, x)`` at the microstep times ``t_m = m dt``, fast enough for the inner loop.
+
+    The recommender's bilinear table is interpolated in time to the microstep times once; at
+    run time only the linear interpolation in ``x`` (one gather of value-and-slope pairs) and
+    the affine-tail action outside the table remain. The result equals
+    ``recommender.action(t_m, x)`` up to rounding.
+    """
+
+    def __init__(
+        self, recommender: NominalRecommender, params: ModelParams, dtype: torch.dtype, device
+    ) -> None:
+        steps = params.microsteps_per_episode + 1
+        t = torch.arange(steps, dtype=torch.float64) * params.microstep
+        grid = recommender.x_grid.to(torch.float64)
+        rows = recommender.action(t[:, None].expand(steps, len(grid)), grid.expand(steps, -1))
+        pairs = torch.stack([rows[:, :-1], rows[:, 1:] - rows[:, :-1]], dim=-1)
+        self.pairs = pairs.reshape(-1, 2).to(dtype=dtype, device=device)
+        self.cells = len(grid) - 1
+        self.x_low, self.x_high = float(grid[0]), float(grid[-1])
+        self.inv_dx = self.cells / (self.x_high - self.x_low)
+        beyond = torch.full_like(t, 2.0 * abs(self.x_high) + 1.0)
+        self.tail = recommender.action(t, beyond).to(dtype=dtype, device=device)
+
+    def at(self, microstep: torch.Tensor, count: int) -> _LookupRows:
+        """The rows of ``count`` consecutive microsteps from ``microstep[p]`` for each path."""
+        steps = microstep[:, None] + torch.arange(count, device=microstep.device)
+        return _LookupRows(self, steps * self.cells, self.tail[steps])
+
+
+@dataclass
+class _LookupRows:
+    lookup: RecommenderLookup
+    offsets: torch.Tensor  # [n, count] first flat cell of each path's row
+    tails: torch.Tensor  # [n, count] affine-tail action at those times
+
+    def action(self, j: int, x: torch.Tensor) -> torch.Tensor:
+        lk = self.lookup
+        s = (x - lk.x_low).mul_(lk.inv_dx)
+        cell = s.floor().clamp_(0, lk.cells - 1)
+        pair = lk.pairs.index_select(0, cell.long().add_(self.offsets[:, j]))
+        inside = torch.addcmul(pair[:, 0], s.sub_(cell), pair[:, 1])
+        return torch.where((x >= lk.x_low) & (x <= lk.x_high), inside, self.tails[:, j])
 
 
 @dataclass
@@ -123,11 +167,13 @@ class Simulator:
         dt = p.microstep
         active = self.kernel.active
         self.active_rates = t(self.kernel.rates[active])
-        self.active_weights = t(self.kernel.weights[active])
         self.filter_decay = torch.exp(-self.active_rates * dt)
         self.baseline = t(p.baseline)
-        self.ai_effort = t(p.ai_effort)
-        self.excitation_t = t(p.excitation_matrix.T)  # H @ A^T gives sum_j A_ij H^j
+        self.ai_keep_effort = t(1.0 - p.ai_effort)
+        # drive_i = sum_j A_ij H^j = sum_{j,k} A_ij w_k Z^{k,j}: weights [2, K_active, 2]
+        self.drive_weights = t(
+            self.kernel.weights[active][None, :, None] * p.excitation_matrix.T[:, None, :]
+        )
         self.mark_low = t([p.state_mark_low, p.action_mark_low])
         self.mark_width = t(
             [p.state_mark_high - p.state_mark_low, p.action_mark_high - p.action_mark_low]
@@ -141,6 +187,7 @@ class Simulator:
             (1.0 - math.exp(-2.0 * p.error_reversion * dt)) / (2.0 * p.error_reversion)
         )
         ks = torch.arange(self.capacity + 1, dtype=torch.float64)
+        self.lookup = RecommenderLookup(self.recommender, p, dtype, self.device)
         self.candidate_cdf = t(poisson.cdf(ks.numpy(), p.incident_thinning_bound * dt))
         self.switch_cdf = t(poisson.cdf(ks.numpy(), p.switch_thinning_bound * dt))
 
@@ -163,8 +210,7 @@ class Simulator:
             x=x,
             r=r,
             z=torch.zeros(n, 2, len(self.active_rates), dtype=self.dtype, device=self.device),
-            excitation=torch.zeros(n, 2, dtype=self.dtype, device=self.device),
-            recommendation=self.recommender.action(zeros, x) + r,
+            recommendation=self.recommendation(torch.zeros_like(path_ids), x) + r,
             regime=initial_regime.long().to(self.device),
             counts=torch.zeros(n, 2, dtype=self.dtype, device=self.device),
             qv=zeros,
@@ -174,12 +220,24 @@ class Simulator:
             invalid=torch.zeros(n, dtype=torch.bool, device=self.device),
         )
 
-    def intensity(self, excitation: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
+    def drive(self, z: torch.Tensor) -> torch.Tensor:
+        """``sum_j A_ij H^j`` from the active filters ``z`` ``[n, 2, K]``.
+
+        An elementwise product and a sum rather than a BLAS product, whose rounding would
+        depend on the batch size: a path's numbers must not depend on its neighbours.
+        """
+        return (z[..., None] * self.drive_weights).sum((1, 2))
+
+    def intensity(self, z: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
         """``lambda^i = mu_i + (1 - e_bar) sum_j A_ij H^j`` for effective effort ``e_bar``."""
-        return self.baseline + (1.0 - effort)[:, None] * (excitation @ self.excitation_t)
+        return torch.addcmul(self.baseline, (1.0 - effort)[:, None], self.drive(z))
 
     def effective_effort(self, regime: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
         return torch.where(regime == HUMAN, effort, self.params.ai_effort)
+
+    def recommendation(self, microstep: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        """``a*(t, x)`` at the paths' microstep times (without the error ``R``)."""
+        return self.lookup.at(microstep, 1).action(0, x)
 
     # ------------------------------------------------------------------ one interval
     def advance(
@@ -199,97 +257,94 @@ class Simulator:
         a, e, nu = action[:, 0], action[:, 1], action[:, 2]
         noise = self.noise_draws(state, nu)
         cand = self._candidates(state, noise.candidate_counts)
+        lookup = self.lookup.at(state.microstep + 1, J)  # a* rows at the microstep ends
+        w_x = noise.w_x * self.x_noise_scale
+        w_r = noise.w_r * (self.r_noise_scale * p.error_vol_scale)
+        keep_effort = 1.0 - e  # 1 - e_bar in Human mode; 1 - eps in AI mode
+        human_drift = a * self.x_drift_gain
 
-        x, r, z, regime = state.x, state.r, state.z, state.regime
-        excitation, recommendation = state.excitation, state.recommendation
-        counts, invalid = state.counts.clone(), state.invalid | noise.overflow
-        human_steps = torch.zeros_like(x)
-        running = torch.zeros_like(x)
-        ai_cost = torch.zeros_like(x)
-        diffusion_qv = torch.zeros_like(x)
-        jump_qv = torch.zeros_like(x)
-        accepted = []
+        x, r, z = state.x, state.r, state.z
+        recommendation = state.recommendation
+        human = (state.regime == HUMAN).to(self.dtype)
+        humans, a_hats, variances, xs, lam_max, accepted = [], [], [], [], None, []
         for j in range(J):
-            human = (regime == HUMAN).to(self.dtype)
             a_hat = recommendation.clamp(0.0, p.action_max)
-            alpha = torch.lerp(a_hat, a, human)
-            lam = self.intensity(excitation, torch.lerp(self.ai_effort, e, human))
-            invalid = invalid | (lam > p.incident_thinning_bound).any(-1)
+            alpha_drift = torch.lerp(a_hat * self.x_drift_gain, human_drift, human)
+            sigma = torch.lerp(a_hat, a, human).mul_(p.sigma1).add_(p.sigma0)
+            lam = torch.addcmul(
+                self.baseline,
+                torch.lerp(self.ai_keep_effort, keep_effort, human)[:, None],
+                self.drive(z),
+            )
+            lam_max = lam if lam_max is None else torch.maximum(lam_max, lam)
             big_l = lam.sum(-1)
-            sigma = p.sigma0 + p.sigma1 * alpha
-            gamma = p.gamma0 + p.gamma1 * big_l / (1.0 + big_l)
-            error_vol = p.error_vol_scale * (
-                p.error_vol_base + p.error_vol_gain * big_l / (p.error_vol_half + big_l)
-            )
-            running = running + p.running_reward(x)
-            ai_cost = ai_cost + (1.0 - human) * (p.ai_fixed_cost + a_hat * a_hat)
-            variance = sigma * sigma + gamma * gamma
-            diffusion_qv = diffusion_qv + variance
-            human_steps = human_steps + human
+            gamma = (big_l / (big_l + 1.0)).mul_(p.gamma1).add_(p.gamma0)
+            error_vol = (big_l / (big_l + p.error_vol_half)).mul_(p.error_vol_gain)
+            error_vol.add_(p.error_vol_base)
+            variance = torch.addcmul(sigma * sigma, gamma, gamma)
+            humans.append(human)
+            a_hats.append(a_hat)
+            variances.append(variance)
+            xs.append(x)
 
-            x = (
-                x * self.x_decay
-                + alpha * self.x_drift_gain
-                + self.x_noise_scale * variance.sqrt() * noise.w_x[:, j]
-            )
-            r = r * self.r_decay + (self.r_noise_scale * error_vol) * noise.w_r[:, j]
+            y = torch.empty(2, n, dtype=self.dtype, device=self.device)
+            torch.addcmul(alpha_drift, variance.sqrt(), w_x[:, j], out=y[0])
+            y[0].add_(x, alpha=self.x_decay)
+            torch.addcmul(r * self.r_decay, error_vol, w_r[:, j], out=y[1])
             z = z * self.filter_decay
-            hit = cand.in_microstep(j, lam, p.incident_thinning_bound)
+            hit = cand.accepted_in(j, lam)
             if hit is not None:
-                path, channel, age, mark = hit
-                jumps = torch.zeros(n, 2, dtype=self.dtype, device=self.device)
-                jumps.index_put_(
-                    (path, channel), mark * torch.exp(-self.jump_decay_rate[channel] * age),
-                    accumulate=True,
-                )
-                x, r = x - jumps[:, 0], r - jumps[:, 1]
-                z = z.index_put(
-                    (path, channel), torch.exp(-age[:, None] * self.active_rates), accumulate=True
-                )
-                counts.index_put_((path, channel), torch.ones_like(age), accumulate=True)
-                state_hit = channel == 0
-                jump_qv.index_put_(
-                    (path[state_hit],), mark[state_hit] ** 2, accumulate=True
-                )
-                accepted.append((path, channel, age + (J - 1 - j) * dt))
-            regime = torch.where(noise.flips[:, j], 1 - regime, regime)
-            excitation = z @ self.active_weights
-            t_next = (state.microstep + j + 1).to(self.dtype) * dt
-            recommendation = self.recommender.action(t_next, x) + r
+                y.view(-1).index_put_((cand.target[hit],), -cand.jump[hit], accumulate=True)
+                z.index_put_((cand.path[hit], cand.channel[hit]), cand.filter_gain[hit],
+                             accumulate=True)
+                accepted.append(hit)
+            x, r = y[0], y[1]
+            human = torch.where(noise.flips[:, j], 1.0 - human, human)
+            recommendation = lookup.action(j, x).add_(r)
 
+        humans, a_hats = torch.stack(humans, 1), torch.stack(a_hats, 1)
+        diffusion_qv = torch.stack(variances, 1).sum(1) * dt
+        hits = torch.cat(accepted) if accepted else cand.path[:0]
+        counts = state.counts.index_put(
+            (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
+        )
+        jump_qv = torch.zeros_like(x).index_put_(
+            (cand.path[hits],), cand.state_mark_sq[hits], accumulate=True
+        )
         microstep = state.microstep + J
-        human_time = human_steps * dt
+        regime = torch.where(human > 0.5, HUMAN, AI)
+        human_time = humans.sum(1) * dt
         switches = noise.flips.sum(-1).to(self.dtype)
         terminal = microstep >= self.steps_per_episode
         eta_half = 0.5 * p.qv_penalty
         components = torch.stack(
             [
-                running * dt,
+                p.running_reward(torch.stack(xs, 1)).sum(1) * dt,
                 torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
                 -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
                   + p.human_effort_cost * e * e) * human_time,
-                -ai_cost * dt,
+                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(1) * dt,
                 -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
                 -p.switch_fee_scaled * switches,
-                -eta_half * diffusion_qv * dt,
+                -eta_half * diffusion_qv,
                 -eta_half * jump_qv,
             ],
             dim=-1,
         )
-        ages, mask, overflow = self._report(accepted, n)
+        ages, mask, overflow = self._report(cand, hits, n)
+        broke_bound = (lam_max > p.incident_thinning_bound).any(-1)
         new_state = SimState(
             x=x,
             r=r,
             z=z,
-            excitation=excitation,
             recommendation=recommendation,
             regime=regime,
             counts=counts,
-            qv=state.qv + diffusion_qv * dt + jump_qv,
+            qv=state.qv + diffusion_qv + jump_qv,
             microstep=microstep,
             episode=state.episode,
             key=state.key,
-            invalid=invalid | overflow,
+            invalid=state.invalid | noise.overflow | broke_bound | overflow,
         )
         outcome = IntervalOutcome(
             reward_components=components,
@@ -298,7 +353,7 @@ class Simulator:
             human_time=human_time,
             human_effort=human_time * e,
             switches=switches,
-            intensity=self.intensity(excitation, self.effective_effort(regime, e)),
+            intensity=self.intensity(z, self.effective_effort(regime, e)),
         )
         return new_state, outcome
 
@@ -321,7 +376,9 @@ class Simulator:
         return _IntervalNoise(w_x, w_r, candidate_counts, flips, overflow)
 
     def _candidates(self, state: SimState, counts: torch.Tensor) -> _Candidates:
+        """The interval's incident candidates with everything an acceptance needs."""
         J, dt = self.steps_per_decision, self.params.microstep
+        n = state.x.shape[0]
         slots = torch.arange(self.capacity, device=self.device)
         present = slots < counts.clamp(max=self.capacity)[..., None]  # [n, J, 2, cap]
         j, path, channel, slot = present.permute(1, 0, 2, 3).nonzero(as_tuple=True)
@@ -331,29 +388,34 @@ class Simulator:
             ),
             self.dtype,
         )
-        per_step = torch.bincount(j, minlength=J).tolist()
+        age = (1.0 - u[:, 0]) * dt  # to the end of the candidate's microstep
+        mark = self.mark_low[channel] + self.mark_width[channel] * u[:, 2]
+        per_step = torch.bincount(j, minlength=J).cumsum(0).tolist()
         return _Candidates(
             path=path,
             channel=channel,
-            age=(1.0 - u[:, 0]) * dt,
-            accept=u[:, 1],
-            mark=self.mark_low[channel] + self.mark_width[channel] * u[:, 2],
-            bounds=[0, *torch.tensor(per_step).cumsum(0).tolist()],
+            target=channel * n + path,
+            threshold=u[:, 1] * self.params.incident_thinning_bound,
+            age=age,
+            report_age=age + (J - 1 - j).to(self.dtype) * dt,
+            jump=mark * torch.exp(-self.jump_decay_rate[channel] * age),
+            filter_gain=torch.exp(-age[:, None] * self.active_rates),
+            state_mark_sq=torch.where(channel == 0, mark * mark, 0.0),
+            bounds=[0, *per_step],
         )
 
     def _report(
-        self, accepted: list[tuple[torch.Tensor, ...]], n: int
+        self, cand: _Candidates, hits: torch.Tensor, n: int
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Padded per-channel ages of the interval's incidents and the report overflow flag."""
         size = self.max_reported_incidents
         ages = torch.zeros(n, 2, size, dtype=self.dtype, device=self.device)
         mask = torch.zeros(n, 2, size, dtype=torch.bool, device=self.device)
         overflow = torch.zeros(n, dtype=torch.bool, device=self.device)
-        if not accepted:
+        if hits.numel() == 0:
             return ages, mask, overflow
-        path, channel, age = (torch.cat(parts) for parts in zip(*accepted))
-        group = path * 2 + channel
-        group, order = torch.sort(group, stable=True)
+        path, channel, age = cand.path[hits], cand.channel[hits], cand.report_age[hits]
+        group, order = torch.sort(path * 2 + channel, stable=True)
         rank = torch.arange(len(group), device=self.device) - torch.searchsorted(group, group)
         path, channel, age = path[order], channel[order], age[order]
         fits = rank < size
@@ -379,19 +441,19 @@ class _Candidates:
 
     path: torch.Tensor
     channel: torch.Tensor
+    target: torch.Tensor  # flat index of the jumped coordinate in the stacked (X, R) buffer
+    threshold: torch.Tensor  # accepted when lambda exceeds this (acceptance uniform x bound)
     age: torch.Tensor  # to the end of the candidate's microstep
-    accept: torch.Tensor
-    mark: torch.Tensor
+    report_age: torch.Tensor  # to the end of the decision interval
+    jump: torch.Tensor  # M e^{-rate age}: the loss of X (state) or R (action) at the step end
+    filter_gain: torch.Tensor  # e^{-beta_k age} on the active filters
+    state_mark_sq: torch.Tensor  # (M^S)^2 for state incidents, 0 otherwise
     bounds: list[int]
 
-    def in_microstep(self, j: int, lam: torch.Tensor, bound: float):
-        """The accepted candidates of microstep ``j`` as (path, channel, age, mark), or None."""
+    def accepted_in(self, j: int, lam: torch.Tensor) -> torch.Tensor | None:
+        """Indices of the accepted candidates of microstep ``j`` (thinning), or None."""
         lo, hi = self.bounds[j], self.bounds[j + 1]
         if lo == hi:
             return None
-        path, channel = self.path[lo:hi], self.channel[lo:hi]
-        keep = (self.accept[lo:hi] * bound < lam[path, channel]).nonzero().squeeze(1)
-        if keep.numel() == 0:
-            return None
-        keep = keep + lo
-        return self.path[keep], self.channel[keep], self.age[keep], self.mark[keep]
+        keep = (self.threshold[lo:hi] < lam[self.path[lo:hi], self.channel[lo:hi]]).nonzero()
+        return keep.squeeze(1).add_(lo) if keep.numel() else None

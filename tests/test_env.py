@@ -27,13 +27,13 @@ def test_rollout_shapes_and_terminal_step(make_env):
 
 
 def _record_candidates(monkeypatch):
-    """Capture every interval's incident candidates (path, channel, accept, mark)."""
+    """Capture every interval's incident candidates (path, channel, acceptance, age, mark)."""
     seen = []
     original = Simulator._candidates
 
     def spy(self, state, counts):
         cand = original(self, state, counts)
-        seen.append((cand.path, cand.channel, cand.accept, cand.mark, counts))
+        seen.append((cand.path, cand.channel, cand.threshold, cand.age, cand.jump, counts))
         return cand
 
     monkeypatch.setattr(Simulator, "_candidates", spy)

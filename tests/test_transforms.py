@@ -127,3 +127,12 @@ def test_policy_observation_order(make_env):
     torch.testing.assert_close(obs[:, 45], td["recommendation"][:, 0])
     human = td["regime"][:, 0] == 0
     assert (obs[human, 45] == 0).all() and (obs[~human, 45] != 0).all()
+
+
+def test_initial_regime_reaches_the_base_env_through_transforms(make_env):
+    env = TransformedEnv(make_env(batch_size=4, initial_regime=1),
+                         Compose(HawkesFilterBank(), PolicyObservation()))
+    td = env.reset()
+    td["initial_regime"] = torch.tensor([0, 1, 0, 1])[:, None]
+    out = env.reset(td)
+    assert out["regime"].squeeze(-1).tolist() == [0, 1, 0, 1]

@@ -29,7 +29,7 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
@@ -238,9 +238,11 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if seed is not None or not self._seeded:
             self._env.set_seed(seed if seed is not None else int(self.np_random.integers(2**32)))
             self._seeded = True
+        request = TensorDict({}, batch_size=[1], device=self._env.device)
         if "initial_regime" in options:
-            self._env.base_env.initial_regime = _regimes(options["initial_regime"], 1)
-        self._td = self._env.reset()
+            regime = _regimes(options["initial_regime"], 1).to(self._env.device)
+            request.set("initial_regime", regime[:, None])
+        self._td = self._env.reset(request)
         return _numpy(self._td.get("observation"))[0], _path_info(_info(self._td), 0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -351,13 +353,14 @@ class TurbulentOversightVectorEnv(VectorEnv):
             self._seeded = True
         base = self._env.base_env
         reset = torch.as_tensor(mask, device=self._env.device)
+        if mask.all():
+            request = TensorDict({}, batch_size=[self.num_envs], device=self._env.device)
+        else:
+            request = self._td.set("_reset", reset[:, None])
         if "initial_regime" in options:
             regimes = _regimes(options["initial_regime"], self.num_envs).to(self._env.device)
-            base.initial_regime = torch.where(reset, regimes, base.initial_regime)
-        if mask.all():
-            self._td = self._env.reset()
-        else:
-            self._td = self._env.reset(self._td.set("_reset", reset[:, None]))
+            request.set("initial_regime", torch.where(reset, regimes, base.initial_regime)[:, None])
+        self._td = self._env.reset(request)
         return _numpy(self._td.get("observation")), _masked(_info(self._td), mask)
 
     def step(

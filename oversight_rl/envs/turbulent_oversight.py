@@ -23,6 +23,7 @@ class TurbulentOversightEnv(EnvBase):
     outside that box raises ``ValueError``.
 
     Observation keys (public): ``t``, ``quality`` (X), ``regime`` (0 Human, 1 AI),
+    ``initial_regime`` (the path's assigned start, also a state entry that a reset reads),
     ``incident_counts`` (N^S, N^A), ``recommendation`` (the raw AI recommendation
     ``a*(t, X) + R`` when the AI is in charge, 0 in Human mode), ``incident_ages`` and
     ``incident_mask`` (ages at the decision epoch of the incidents of the last interval, per
@@ -113,6 +114,7 @@ class TurbulentOversightEnv(EnvBase):
             t=Bounded(0.0, p.horizon, shape=(*n, 1), dtype=dt, device=self.device),
             quality=scalar(),
             regime=Categorical(2, shape=(*n, 1), device=self.device),
+            initial_regime=Categorical(2, shape=(*n, 1), device=self.device),
             incident_counts=Bounded(
                 0.0, float("inf"), shape=(*n, 2), dtype=dt, device=self.device
             ),
@@ -136,6 +138,11 @@ class TurbulentOversightEnv(EnvBase):
             device=self.device,
         )
         self.reward_spec = Unbounded(shape=(*n, 1), dtype=dt, device=self.device)
+        # the per-path initial regime is observed and travels as state (as RewardSum's episode
+        # reward does), so that a reset tensordict can reassign it through transforms
+        self.state_spec = Composite(
+            initial_regime=self.observation_spec["initial_regime"].clone(), shape=n, device=self.device
+        )
         flag = Categorical(2, shape=(*n, 1), dtype=torch.bool, device=self.device)
         self.done_spec = Composite(
             done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=n, device=self.device
@@ -218,7 +225,7 @@ class TurbulentOversightEnv(EnvBase):
             ages = torch.zeros(*n, 2, size, dtype=dtype, device=self.device)
             mask = torch.zeros(*n, 2, size, dtype=torch.bool, device=self.device)
             effort = torch.where(state.regime == HUMAN, 0.0, p.ai_effort).to(dtype)
-            intensity = sim.intensity(state.excitation, effort)
+            intensity = sim.intensity(state.z, effort)
             components = torch.zeros(*n, len(REWARD_COMPONENTS), dtype=dtype, device=self.device)
             human_time = human_effort = switches = zeros
             reward = None
@@ -248,6 +255,7 @@ class TurbulentOversightEnv(EnvBase):
                 "switches": switches,
                 "invalid": state.invalid[:, None],
             },
+            "initial_regime": self.initial_regime[:, None],
             "done": done,
             "terminated": done,
             "truncated": torch.zeros_like(done),
