@@ -207,7 +207,7 @@ def split_advance(setup: _Setup, decisions: int) -> dict:
             t0 = time.perf_counter()
             noise = sim.noise_draws(state, action[:, 2])
             t1 = time.perf_counter()
-            sim._candidates(state, noise.candidate_counts)
+            sim._candidates(state, noise)
             t2 = time.perf_counter()
             state, _ = sim.advance(state, action)
             t3 = time.perf_counter()

@@ -5,13 +5,16 @@ slot)``. Nothing depends on the policy, on the batch size or on the order in whi
 stepped, so two policies evaluated with the same seed see the same candidate streams, path by
 path. The hash is the 32-bit MurmurHash3 finaliser applied to ``table[counter] XOR key[path]``:
 the per-counter table and the per-path key are themselves hashed, so the streams of two paths
-never overlap in a structured way.
+never overlap in a structured way. The arithmetic is int32 with wrap-around (PyTorch's int32
+kernels are several times faster than its int64 ones on the CPU); shifts are made logical by
+masking.
 
 Draw slots per microstep (``MICROSTEP_DRAWS``): one Box-Muller pair (the normal of the exact OU
 step of ``X``, which carries ``W0`` and ``W_AI`` together since both enter with frozen
 coefficients, and the normal of ``W_R``), the incident candidate-count uniform of each channel,
-the switch-candidate count uniform and the switch acceptance uniform. Each incident candidate has three more
-uniforms: its time inside the microstep, its acceptance uniform and its mark.
+the switch-candidate count uniform and the switch acceptance uniform. Each incident candidate has
+three more uniforms: its time inside the microstep, its acceptance uniform and its mark.
+Uniforms carry 24 random bits (in float32 and float64 alike).
 """
 
 from __future__ import annotations
@@ -20,31 +23,36 @@ import math
 
 import torch
 
-MASK32 = 0xFFFFFFFF
 MICROSTEP_DRAWS = 6
 CANDIDATE_DRAWS = 3
 _KEY_SALT = 0x9E3779B9
 _CANDIDATE_OFFSET = 0x68E31DA4
+_M1 = -2048144789  # 0x85EBCA6B as a signed int32
+_M2 = -1028477387  # 0xC2B2AE35 as a signed int32
+
+
+def as_int32(x: torch.Tensor | int) -> torch.Tensor:
+    """The low 32 bits of an integer tensor, as int32 (two's complement)."""
+    x = torch.as_tensor(x, dtype=torch.int64)
+    return (((x & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000).to(torch.int32)
 
 
 def fmix32(x: torch.Tensor) -> torch.Tensor:
-    """MurmurHash3's 32-bit finaliser on int64 tensors holding values in ``[0, 2^32)``."""
-    x = x ^ (x >> 16)
-    x = (x * 0x85EBCA6B) & MASK32
-    x = x ^ (x >> 13)
-    x = (x * 0xC2B2AE35) & MASK32
-    return x ^ (x >> 16)
+    """MurmurHash3's 32-bit finaliser on int32 tensors (wrap-around arithmetic)."""
+    x = x ^ ((x >> 16) & 0xFFFF)
+    x = x * _M1
+    x = x ^ ((x >> 13) & 0x7FFFF)
+    x = x * _M2
+    return x ^ ((x >> 16) & 0xFFFF)
 
 
 def hash_to_uniform(h: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
-    """Map 32-bit hashes to uniforms in the open interval (0, 1) (24 bits in float32)."""
-    if dtype == torch.float32:
-        return ((h >> 8).to(dtype) + 0.5) * 2.0**-24
-    return (h.to(dtype) + 0.5) * 2.0**-32
+    """Map 32-bit hashes to uniforms in the open interval (0, 1), from their top 24 bits."""
+    return (((h >> 8) & 0xFFFFFF).to(dtype) + 0.5) * 2.0**-24
 
 
 class CommonNoise:
-    """Counter-based noise streams for a fixed seed.
+    """Counter-based noise streams.
 
     The counter tables do not depend on the seed; the seed enters through the per-path keys.
 
@@ -57,8 +65,8 @@ class CommonNoise:
     Examples:
         >>> noise = CommonNoise(microsteps_per_episode=800)
         >>> keys = noise.path_keys(0, torch.arange(4), torch.zeros(4, dtype=torch.long))
-        >>> noise.microstep_uniforms(keys, torch.zeros(4, dtype=torch.long), 5).shape
-        torch.Size([4, 5, 6])
+        >>> noise.microstep_hashes(keys, torch.zeros(4, dtype=torch.long), 5).shape
+        torch.Size([5, 4, 6])
     """
 
     def __init__(
@@ -70,10 +78,10 @@ class CommonNoise:
     ) -> None:
         self.channels = channels
         self.capacity = capacity
-        counters = torch.arange(microsteps_per_episode * MICROSTEP_DRAWS, device=device)
+        counters = as_int32(torch.arange(microsteps_per_episode * MICROSTEP_DRAWS)).to(device)
         self._microstep_table = fmix32(fmix32(counters)).view(-1, MICROSTEP_DRAWS)
         n_candidate = microsteps_per_episode * channels * capacity * CANDIDATE_DRAWS
-        counters = torch.arange(n_candidate, device=device) + _CANDIDATE_OFFSET
+        counters = as_int32(torch.arange(n_candidate) + _CANDIDATE_OFFSET).to(device)
         self._candidate_table = fmix32(fmix32(counters)).view(
             microsteps_per_episode, channels, capacity, CANDIDATE_DRAWS
         )
@@ -81,21 +89,20 @@ class CommonNoise:
     @staticmethod
     def path_keys(seed: int, path_ids: torch.Tensor, episodes: torch.Tensor) -> torch.Tensor:
         """One 32-bit key per path from the seed, the path id and the path's episode counter."""
-        folded = (int(seed) & MASK32) ^ ((int(seed) >> 32) & MASK32)
-        seed_key = fmix32(torch.tensor(folded ^ _KEY_SALT, device=path_ids.device))
-        key = fmix32((path_ids.long() & MASK32) ^ seed_key)
-        return fmix32(key ^ (episodes.long() & MASK32))
+        folded = (int(seed) & 0xFFFFFFFF) ^ ((int(seed) >> 32) & 0xFFFFFFFF)
+        seed_key = fmix32(as_int32(folded ^ _KEY_SALT)).to(path_ids.device)
+        key = fmix32(as_int32(path_ids) ^ seed_key)
+        return fmix32(key ^ as_int32(episodes).to(path_ids.device))
 
-    def microstep_uniforms(
+    def microstep_hashes(
         self, keys: torch.Tensor, first_microstep: torch.Tensor, count: int
     ) -> torch.Tensor:
-        """Uniform hashes of shape ``[n, count, MICROSTEP_DRAWS]`` for microsteps
-        ``first_microstep[p] + 0..count-1`` of each path (as int64 hashes, see
-        :func:`hash_to_uniform`)."""
-        steps = first_microstep[:, None] + torch.arange(count, device=keys.device)
-        return fmix32(self._microstep_table[steps] ^ keys[:, None, None])
+        """Hashes ``[count, n, MICROSTEP_DRAWS]`` for microsteps ``first_microstep[p] + j``,
+        ``j = 0..count-1``, of each path ``p`` (see :func:`hash_to_uniform`)."""
+        steps = first_microstep[None, :] + torch.arange(count, device=keys.device)[:, None]
+        return fmix32(self._microstep_table[steps] ^ keys[None, :, None])
 
-    def candidate_uniforms(
+    def candidate_hashes(
         self,
         keys: torch.Tensor,
         microstep: torch.Tensor,

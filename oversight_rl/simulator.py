@@ -83,23 +83,23 @@ class RecommenderLookup:
 
     def at(self, microstep: torch.Tensor, count: int) -> _LookupRows:
         """The rows of ``count`` consecutive microsteps from ``microstep[p]`` for each path."""
-        steps = microstep[:, None] + torch.arange(count, device=microstep.device)
+        steps = microstep[None, :] + torch.arange(count, device=microstep.device)[:, None]
         return _LookupRows(self, steps * self.cells, self.tail[steps])
 
 
 @dataclass
 class _LookupRows:
     lookup: RecommenderLookup
-    offsets: torch.Tensor  # [n, count] first flat cell of each path's row
-    tails: torch.Tensor  # [n, count] affine-tail action at those times
+    offsets: torch.Tensor  # [count, n] first flat cell of each path's row
+    tails: torch.Tensor  # [count, n] affine-tail action at those times
 
     def action(self, j: int, x: torch.Tensor) -> torch.Tensor:
         lk = self.lookup
         s = (x - lk.x_low).mul_(lk.inv_dx)
         cell = s.floor().clamp_(0, lk.cells - 1)
-        pair = lk.pairs.index_select(0, cell.long().add_(self.offsets[:, j]))
+        pair = lk.pairs.index_select(0, cell.long().add_(self.offsets[j]))
         inside = torch.addcmul(pair[:, 0], s.sub_(cell), pair[:, 1])
-        return torch.where((x >= lk.x_low) & (x <= lk.x_high), inside, self.tails[:, j])
+        return torch.where((x >= lk.x_low) & (x <= lk.x_high), inside, self.tails[j])
 
 
 @dataclass
@@ -168,12 +168,11 @@ class Simulator:
         active = self.kernel.active
         self.active_rates = t(self.kernel.rates[active])
         self.filter_decay = torch.exp(-self.active_rates * dt)
+        self.filter_decay = self.filter_decay[:, None]  # loop layout [channel, filter, path]
+        self.kernel_weights = t(self.kernel.weights[active])[:, None]
+        self.excitation_cols = t(p.excitation_matrix)[:, :, None]  # A_ij as [i, j, 1]
         self.baseline = t(p.baseline)
         self.ai_keep_effort = t(1.0 - p.ai_effort)
-        # drive_i = sum_j A_ij H^j = sum_{j,k} A_ij w_k Z^{k,j}: weights [2, K_active, 2]
-        self.drive_weights = t(
-            self.kernel.weights[active][None, :, None] * p.excitation_matrix.T[:, None, :]
-        )
         self.mark_low = t([p.state_mark_low, p.action_mark_low])
         self.mark_width = t(
             [p.state_mark_high - p.state_mark_low, p.action_mark_high - p.action_mark_low]
@@ -221,16 +220,20 @@ class Simulator:
         )
 
     def drive(self, z: torch.Tensor) -> torch.Tensor:
-        """``sum_j A_ij H^j`` from the active filters ``z`` ``[n, 2, K]``.
+        """``sum_j A_ij H^j`` ``[2, n]`` from the active filters in loop layout ``[2, K, n]``.
 
-        An elementwise product and a sum rather than a BLAS product, whose rounding would
-        depend on the batch size: a path's numbers must not depend on its neighbours.
+        Elementwise products and sums over the small dimensions rather than BLAS products,
+        whose rounding can depend on the batch size: a path's numbers must not depend on its
+        neighbours.
         """
-        return (z[..., None] * self.drive_weights).sum((1, 2))
+        excitation = (z * self.kernel_weights).sum(1)  # H^j, [2, n]
+        return (excitation * self.excitation_cols).sum(1)
 
     def intensity(self, z: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
-        """``lambda^i = mu_i + (1 - e_bar) sum_j A_ij H^j`` for effective effort ``e_bar``."""
-        return torch.addcmul(self.baseline, (1.0 - effort)[:, None], self.drive(z))
+        """``lambda^i = mu_i + (1 - e_bar) sum_j A_ij H^j`` ``[n, 2]`` for the filters ``z``
+        ``[n, 2, K]`` and the effective effort ``e_bar``."""
+        drive = self.drive(z.permute(1, 2, 0))
+        return torch.addcmul(self.baseline[:, None], 1.0 - effort, drive).T
 
     def effective_effort(self, regime: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
         return torch.where(regime == HUMAN, effort, self.params.ai_effort)
@@ -256,28 +259,23 @@ class Simulator:
         n = action.shape[0]
         a, e, nu = action[:, 0], action[:, 1], action[:, 2]
         noise = self.noise_draws(state, nu)
-        cand = self._candidates(state, noise.candidate_counts)
+        cand = self._candidates(state, noise)
         lookup = self.lookup.at(state.microstep + 1, J)  # a* rows at the microstep ends
-        w_x = noise.w_x * self.x_noise_scale
-        w_r = noise.w_r * (self.r_noise_scale * p.error_vol_scale)
         keep_effort = 1.0 - e  # 1 - e_bar in Human mode; 1 - eps in AI mode
         human_drift = a * self.x_drift_gain
 
-        x, r, z = state.x, state.r, state.z
-        recommendation = state.recommendation
+        x, r, recommendation = state.x, state.r, state.recommendation
+        z = state.z.permute(1, 2, 0).contiguous()  # loop layout [channel, filter, path]
         human = (state.regime == HUMAN).to(self.dtype)
         humans, a_hats, variances, xs, lam_max, accepted = [], [], [], [], None, []
         for j in range(J):
             a_hat = recommendation.clamp(0.0, p.action_max)
             alpha_drift = torch.lerp(a_hat * self.x_drift_gain, human_drift, human)
             sigma = torch.lerp(a_hat, a, human).mul_(p.sigma1).add_(p.sigma0)
-            lam = torch.addcmul(
-                self.baseline,
-                torch.lerp(self.ai_keep_effort, keep_effort, human)[:, None],
-                self.drive(z),
-            )
+            keep = torch.lerp(self.ai_keep_effort, keep_effort, human)
+            lam = torch.addcmul(self.baseline[:, None], keep, self.drive(z))  # [2, n]
             lam_max = lam if lam_max is None else torch.maximum(lam_max, lam)
-            big_l = lam.sum(-1)
+            big_l = lam[0] + lam[1]
             gamma = (big_l / (big_l + 1.0)).mul_(p.gamma1).add_(p.gamma0)
             error_vol = (big_l / (big_l + p.error_vol_half)).mul_(p.error_vol_gain)
             error_vol.add_(p.error_vol_base)
@@ -287,23 +285,23 @@ class Simulator:
             variances.append(variance)
             xs.append(x)
 
-            y = torch.empty(2, n, dtype=self.dtype, device=self.device)
-            torch.addcmul(alpha_drift, variance.sqrt(), w_x[:, j], out=y[0])
+            y = torch.empty(2, n, dtype=self.dtype, device=self.device)  # (X, R) at the end
+            torch.addcmul(alpha_drift, variance.sqrt(), noise.w_x[j], out=y[0])
             y[0].add_(x, alpha=self.x_decay)
-            torch.addcmul(r * self.r_decay, error_vol, w_r[:, j], out=y[1])
+            torch.addcmul(r * self.r_decay, error_vol, noise.w_r[j], out=y[1])
             z = z * self.filter_decay
             hit = cand.accepted_in(j, lam)
             if hit is not None:
-                y.view(-1).index_put_((cand.target[hit],), -cand.jump[hit], accumulate=True)
-                z.index_put_((cand.path[hit], cand.channel[hit]), cand.filter_gain[hit],
-                             accumulate=True)
+                y.view(-1).index_put_((cand.cell[hit],), cand.jump[hit], accumulate=True)
+                z.view(-1).index_put_((cand.filter_target[hit],), cand.filter_gain[hit],
+                                      accumulate=True)
                 accepted.append(hit)
             x, r = y[0], y[1]
-            human = torch.where(noise.flips[:, j], 1.0 - human, human)
+            human = torch.where(noise.flips[j], 1.0 - human, human)
             recommendation = lookup.action(j, x).add_(r)
 
-        humans, a_hats = torch.stack(humans, 1), torch.stack(a_hats, 1)
-        diffusion_qv = torch.stack(variances, 1).sum(1) * dt
+        humans, a_hats = torch.stack(humans), torch.stack(a_hats)  # [J, n]
+        diffusion_qv = torch.stack(variances).sum(0) * dt
         hits = torch.cat(accepted) if accepted else cand.path[:0]
         counts = state.counts.index_put(
             (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
@@ -313,17 +311,17 @@ class Simulator:
         )
         microstep = state.microstep + J
         regime = torch.where(human > 0.5, HUMAN, AI)
-        human_time = humans.sum(1) * dt
-        switches = noise.flips.sum(-1).to(self.dtype)
+        human_time = humans.sum(0) * dt
+        switches = noise.flips.sum(0).to(self.dtype)
         terminal = microstep >= self.steps_per_episode
         eta_half = 0.5 * p.qv_penalty
         components = torch.stack(
             [
-                p.running_reward(torch.stack(xs, 1)).sum(1) * dt,
+                p.running_reward(torch.stack(xs)).sum(0) * dt,
                 torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
                 -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
                   + p.human_effort_cost * e * e) * human_time,
-                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(1) * dt,
+                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
                 -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
                 -p.switch_fee_scaled * switches,
                 -eta_half * diffusion_qv,
@@ -332,7 +330,8 @@ class Simulator:
             dim=-1,
         )
         ages, mask, overflow = self._report(cand, hits, n)
-        broke_bound = (lam_max > p.incident_thinning_bound).any(-1)
+        broke_bound = (lam_max > p.incident_thinning_bound).any(0)
+        z = z.permute(2, 0, 1)
         new_state = SimState(
             x=x,
             r=r,
@@ -359,33 +358,45 @@ class Simulator:
 
     # ------------------------------------------------------------------ noise of an interval
     def noise_draws(self, state: SimState, nu: torch.Tensor) -> _IntervalNoise:
-        """All per-microstep draws of the interval at once (they do not depend on the state)."""
+        """All per-microstep draws of the interval at once (they do not depend on the state),
+        each ``[J, n, ...]``."""
         J = self.steps_per_decision
-        u = hash_to_uniform(self.noise.microstep_uniforms(state.key, state.microstep, J), self.dtype)
+        u = hash_to_uniform(self.noise.microstep_hashes(state.key, state.microstep, J), self.dtype)
         w_x, w_r = box_muller(u[..., 0], u[..., 1])
-        # inverse-CDF Poisson counts: the number of CDF values below the uniform
-        candidate_counts = torch.searchsorted(self.candidate_cdf, u[..., 2:4].contiguous())
+        candidate_u = u[..., 2:4]  # inverse-CDF Poisson counts, resolved where non-zero
         switch_counts = torch.searchsorted(self.switch_cdf, u[..., 4].contiguous())
-        overflow = (candidate_counts > self.capacity).flatten(1).any(-1) | (
-            switch_counts > self.capacity
-        ).any(-1)
         # accepted switch <=> min of the candidates' acceptance uniforms < nu / nu_bar; with
         # n candidates that min is below x exactly when v > (1 - x)^n for one uniform v
-        keep = (1.0 - nu / self.params.switch_thinning_bound)[:, None] ** switch_counts
-        flips = u[..., 5] > keep
-        return _IntervalNoise(w_x, w_r, candidate_counts, flips, overflow)
+        keep = (1.0 - nu / self.params.switch_thinning_bound) ** switch_counts
+        return _IntervalNoise(
+            w_x=w_x.mul_(self.x_noise_scale),
+            w_r=w_r.mul_(self.r_noise_scale * self.params.error_vol_scale),
+            candidate_u=candidate_u,
+            flips=u[..., 5] > keep,
+            overflow=(switch_counts > self.capacity).any(0),
+        )
 
-    def _candidates(self, state: SimState, counts: torch.Tensor) -> _Candidates:
-        """The interval's incident candidates with everything an acceptance needs."""
-        J, dt = self.steps_per_decision, self.params.microstep
-        n = state.x.shape[0]
-        slots = torch.arange(self.capacity, device=self.device)
-        present = slots < counts.clamp(max=self.capacity)[..., None]  # [n, J, 2, cap]
-        j, path, channel, slot = present.permute(1, 0, 2, 3).nonzero(as_tuple=True)
+    def _candidates(self, state: SimState, noise: _IntervalNoise) -> _Candidates:
+        """The interval's incident candidates with everything an acceptance needs.
+
+        Most (microstep, path, channel) cells draw no candidate; only the occupied ones are
+        resolved (count by inverse CDF, then one entry per candidate slot).
+        """
+        J, dt, cap = self.steps_per_decision, self.params.microstep, self.capacity
+        n, k = state.x.shape[0], len(self.active_rates)
+        j, path, channel = (noise.candidate_u > self.candidate_cdf[0]).nonzero(as_tuple=True)
+        counts = torch.searchsorted(self.candidate_cdf, noise.candidate_u[j, path, channel])
+        overflow = torch.zeros(n, dtype=torch.bool, device=self.device)
+        overflow[path[counts > cap]] = True
+        counts = counts.clamp_(max=cap)
+        if bool((counts > 1).any()):  # rare: several candidates in one cell
+            first = torch.cumsum(counts, 0) - counts
+            j, path, channel = (v.repeat_interleave(counts) for v in (j, path, channel))
+            slot = torch.arange(len(j), device=self.device) - first.repeat_interleave(counts)
+        else:
+            slot = torch.zeros_like(j)
         u = hash_to_uniform(
-            self.noise.candidate_uniforms(
-                state.key[path], state.microstep[path] + j, channel, slot
-            ),
+            self.noise.candidate_hashes(state.key[path], state.microstep[path] + j, channel, slot),
             self.dtype,
         )
         age = (1.0 - u[:, 0]) * dt  # to the end of the candidate's microstep
@@ -394,24 +405,28 @@ class Simulator:
         return _Candidates(
             path=path,
             channel=channel,
-            target=channel * n + path,
+            cell=channel * n + path,
+            filter_target=(channel * k * n + path)[:, None]
+            + torch.arange(k, device=self.device) * n,
             threshold=u[:, 1] * self.params.incident_thinning_bound,
             age=age,
             report_age=age + (J - 1 - j).to(self.dtype) * dt,
-            jump=mark * torch.exp(-self.jump_decay_rate[channel] * age),
+            jump=-mark * torch.exp(-self.jump_decay_rate[channel] * age),
             filter_gain=torch.exp(-age[:, None] * self.active_rates),
             state_mark_sq=torch.where(channel == 0, mark * mark, 0.0),
             bounds=[0, *per_step],
+            overflow=overflow,
         )
 
     def _report(
         self, cand: _Candidates, hits: torch.Tensor, n: int
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Padded per-channel ages of the interval's incidents and the report overflow flag."""
+        """Padded per-channel ages of the interval's incidents and the overflow flags (report
+        capacity and candidate capacity)."""
         size = self.max_reported_incidents
         ages = torch.zeros(n, 2, size, dtype=self.dtype, device=self.device)
         mask = torch.zeros(n, 2, size, dtype=torch.bool, device=self.device)
-        overflow = torch.zeros(n, dtype=torch.bool, device=self.device)
+        overflow = cand.overflow.clone()
         if hits.numel() == 0:
             return ages, mask, overflow
         path, channel, age = cand.path[hits], cand.channel[hits], cand.report_age[hits]
@@ -428,11 +443,11 @@ class Simulator:
 
 @dataclass
 class _IntervalNoise:
-    w_x: torch.Tensor
-    w_r: torch.Tensor
-    candidate_counts: torch.Tensor
-    flips: torch.Tensor
-    overflow: torch.Tensor
+    w_x: torch.Tensor  # [J, n] scaled normal of the X step
+    w_r: torch.Tensor  # [J, n] scaled normal of the R step
+    candidate_u: torch.Tensor  # [J, n, 2] candidate-count uniforms
+    flips: torch.Tensor  # [J, n] regime flips at the microstep ends
+    overflow: torch.Tensor  # [n] more switch candidates than the capacity
 
 
 @dataclass
@@ -441,19 +456,21 @@ class _Candidates:
 
     path: torch.Tensor
     channel: torch.Tensor
-    target: torch.Tensor  # flat index of the jumped coordinate in the stacked (X, R) buffer
+    cell: torch.Tensor  # flat index of (channel, path) in [2, n]: lambda, and the (X, R) pair
+    filter_target: torch.Tensor  # [m, K] flat indices of its filters in z [2, K, n]
     threshold: torch.Tensor  # accepted when lambda exceeds this (acceptance uniform x bound)
     age: torch.Tensor  # to the end of the candidate's microstep
     report_age: torch.Tensor  # to the end of the decision interval
-    jump: torch.Tensor  # M e^{-rate age}: the loss of X (state) or R (action) at the step end
+    jump: torch.Tensor  # -M e^{-rate age}: the change of X (state) or R (action) at the end
     filter_gain: torch.Tensor  # e^{-beta_k age} on the active filters
     state_mark_sq: torch.Tensor  # (M^S)^2 for state incidents, 0 otherwise
     bounds: list[int]
+    overflow: torch.Tensor  # [n] a cell drew more candidates than the capacity
 
     def accepted_in(self, j: int, lam: torch.Tensor) -> torch.Tensor | None:
         """Indices of the accepted candidates of microstep ``j`` (thinning), or None."""
         lo, hi = self.bounds[j], self.bounds[j + 1]
         if lo == hi:
             return None
-        keep = (self.threshold[lo:hi] < lam[self.path[lo:hi], self.channel[lo:hi]]).nonzero()
+        keep = (self.threshold[lo:hi] < lam.view(-1)[self.cell[lo:hi]]).nonzero()
         return keep.squeeze(1).add_(lo) if keep.numel() else None

@@ -259,13 +259,17 @@ class BurstTracker:
         Raises:
             ValueError: if a used time is earlier than the last time already seen on its path.
         """
-        new = times.to(torch.float64).masked_fill(~mask, math.inf).sort(dim=1).values
-        if (new[:, :1] < self.last_two[:, 1:] - TIME_TOLERANCE).any():
+        rows = mask.any(dim=1).nonzero().squeeze(1)  # most paths see no incident in a call
+        if rows.numel() == 0:
+            return
+        mask, last_two = mask[rows], self.last_two[rows]
+        new = times[rows].to(torch.float64).masked_fill(~mask, math.inf).sort(dim=1).values
+        if (new[:, :1] < last_two[:, 1:] - TIME_TOLERANCE).any():
             raise ValueError("incident times must not go back in time across updates")
-        t = torch.cat([self.last_two, new], dim=1)  # sorted: -inf placeholders, old, new, +inf
-        self.burst |= (t[:, 2:] - t[:, :-2] <= self.window).any(dim=1)
+        t = torch.cat([last_two, new], dim=1)  # sorted: -inf placeholders, old, new, +inf
+        self.burst[rows] |= (t[:, 2:] - t[:, :-2] <= self.window).any(dim=1)
         used = 2 + mask.sum(dim=1, keepdim=True)
-        self.last_two = t.gather(1, torch.cat([used - 2, used - 1], dim=1))
+        self.last_two[rows] = t.gather(1, torch.cat([used - 2, used - 1], dim=1))
 
 
 def summarise(

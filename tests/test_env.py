@@ -31,9 +31,9 @@ def _record_candidates(monkeypatch):
     seen = []
     original = Simulator._candidates
 
-    def spy(self, state, counts):
-        cand = original(self, state, counts)
-        seen.append((cand.path, cand.channel, cand.threshold, cand.age, cand.jump, counts))
+    def spy(self, state, noise):
+        cand = original(self, state, noise)
+        seen.append((cand.path, cand.channel, cand.threshold, cand.age, cand.jump))
         return cand
 
     monkeypatch.setattr(Simulator, "_candidates", spy)
