@@ -82,9 +82,7 @@ class CommonNoise:
         self._microstep_table = fmix32(fmix32(counters)).view(-1, MICROSTEP_DRAWS)
         n_candidate = microsteps_per_episode * channels * capacity * CANDIDATE_DRAWS
         counters = as_int32(torch.arange(n_candidate) + _CANDIDATE_OFFSET).to(device)
-        self._candidate_table = fmix32(fmix32(counters)).view(
-            microsteps_per_episode, channels, capacity, CANDIDATE_DRAWS
-        )
+        self._candidate_table = fmix32(fmix32(counters)).view(-1, CANDIDATE_DRAWS)
 
     @staticmethod
     def path_keys(seed: int, path_ids: torch.Tensor, episodes: torch.Tensor) -> torch.Tensor:
@@ -100,18 +98,14 @@ class CommonNoise:
         """Hashes ``[count, n, MICROSTEP_DRAWS]`` for microsteps ``first_microstep[p] + j``,
         ``j = 0..count-1``, of each path ``p`` (see :func:`hash_to_uniform`)."""
         steps = first_microstep[None, :] + torch.arange(count, device=keys.device)[:, None]
-        return fmix32(self._microstep_table[steps] ^ keys[None, :, None])
+        table = self._microstep_table.index_select(0, steps.view(-1)).view(*steps.shape, -1)
+        return fmix32(table ^ keys[None, :, None])
 
-    def candidate_hashes(
-        self,
-        keys: torch.Tensor,
-        microstep: torch.Tensor,
-        channel: torch.Tensor,
-        slot: torch.Tensor,
-    ) -> torch.Tensor:
+    def candidate_hashes(self, keys: torch.Tensor, row: torch.Tensor) -> torch.Tensor:
         """Hashes ``[m, CANDIDATE_DRAWS]`` (time, acceptance, mark) of ``m`` candidates, each
-        given by its path key, episode microstep, channel and slot."""
-        return fmix32(self._candidate_table[microstep, channel, slot] ^ keys[:, None])
+        given by its path key and its row ``(microstep * channels + channel) * capacity + slot``
+        (episode microstep, channel, candidate slot)."""
+        return fmix32(self._candidate_table.index_select(0, row) ^ keys[:, None])
 
 
 def box_muller(u1: torch.Tensor, u2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -169,6 +169,7 @@ class Simulator:
         self.active_rates = t(self.kernel.rates[active])
         self.filter_decay = torch.exp(-self.active_rates * dt)
         self.filter_decay = self.filter_decay[:, None]  # loop layout [channel, filter, path]
+        self.filter_index = torch.arange(len(active), device=self.device)[None, :]
         self.kernel_weights = t(self.kernel.weights[active])[:, None]
         self.excitation_cols = t(p.excitation_matrix)[:, :, None]  # A_ij as [i, j, 1]
         self.baseline = t(p.baseline)
@@ -293,8 +294,12 @@ class Simulator:
             hit = cand.accepted_in(j, lam)
             if hit is not None:
                 y.view(-1).index_put_((cand.cell[hit],), cand.jump[hit], accumulate=True)
-                z.view(-1).index_put_((cand.filter_target[hit],), cand.filter_gain[hit],
-                                      accumulate=True)
+                gain = torch.exp(-cand.age[hit][:, None] * self.active_rates)
+                z.index_put_(
+                    (cand.channel[hit][:, None], self.filter_index, cand.path[hit][:, None]),
+                    gain,
+                    accumulate=True,
+                )
                 accepted.append(hit)
             x, r = y[0], y[1]
             human = torch.where(noise.flips[j], 1.0 - human, human)
@@ -306,8 +311,10 @@ class Simulator:
         counts = state.counts.index_put(
             (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
         )
+        mark = cand.mark[hits]
         jump_qv = torch.zeros_like(x).index_put_(
-            (cand.path[hits],), cand.state_mark_sq[hits], accumulate=True
+            (cand.path[hits],), torch.where(cand.channel[hits] == 0, mark * mark, 0.0),
+            accumulate=True,
         )
         microstep = state.microstep + J
         regime = torch.where(human > 0.5, HUMAN, AI)
@@ -363,7 +370,7 @@ class Simulator:
         J = self.steps_per_decision
         u = hash_to_uniform(self.noise.microstep_hashes(state.key, state.microstep, J), self.dtype)
         w_x, w_r = box_muller(u[..., 0], u[..., 1])
-        candidate_u = u[..., 2:4]  # inverse-CDF Poisson counts, resolved where non-zero
+        candidate_u = u[..., 2:4].contiguous()  # inverse-CDF Poisson counts, resolved later
         switch_counts = torch.searchsorted(self.switch_cdf, u[..., 4].contiguous())
         # accepted switch <=> min of the candidates' acceptance uniforms < nu / nu_bar; with
         # n candidates that min is below x exactly when v > (1 - x)^n for one uniform v
@@ -383,37 +390,34 @@ class Simulator:
         resolved (count by inverse CDF, then one entry per candidate slot).
         """
         J, dt, cap = self.steps_per_decision, self.params.microstep, self.capacity
-        n, k = state.x.shape[0], len(self.active_rates)
+        n = state.x.shape[0]
         j, path, channel = (noise.candidate_u > self.candidate_cdf[0]).nonzero(as_tuple=True)
         counts = torch.searchsorted(self.candidate_cdf, noise.candidate_u[j, path, channel])
         overflow = torch.zeros(n, dtype=torch.bool, device=self.device)
         overflow[path[counts > cap]] = True
-        counts = counts.clamp_(max=cap)
+        slot = torch.zeros_like(j)
         if bool((counts > 1).any()):  # rare: several candidates in one cell
-            first = torch.cumsum(counts, 0) - counts
-            j, path, channel = (v.repeat_interleave(counts) for v in (j, path, channel))
-            slot = torch.arange(len(j), device=self.device) - first.repeat_interleave(counts)
-        else:
-            slot = torch.zeros_like(j)
-        u = hash_to_uniform(
-            self.noise.candidate_hashes(state.key[path], state.microstep[path] + j, channel, slot),
-            self.dtype,
-        )
+            counts = counts.clamp_(max=cap)
+            source = torch.repeat_interleave(counts)
+            slot = torch.arange(len(source), device=self.device) - (counts.cumsum(0) - counts)[source]
+            j, path, channel = j[source], path[source], channel[source]
+        microstep = state.microstep.index_select(0, path) + j
+        row = (microstep * 2 + channel) * cap + slot
+        h = self.noise.candidate_hashes(state.key.index_select(0, path), row)
+        u = hash_to_uniform(h, self.dtype)
         age = (1.0 - u[:, 0]) * dt  # to the end of the candidate's microstep
-        mark = self.mark_low[channel] + self.mark_width[channel] * u[:, 2]
+        mark = torch.addcmul(self.mark_low.index_select(0, channel),
+                             self.mark_width.index_select(0, channel), u[:, 2])
         per_step = torch.bincount(j, minlength=J).cumsum(0).tolist()
         return _Candidates(
             path=path,
             channel=channel,
+            microstep_in_interval=j,
             cell=channel * n + path,
-            filter_target=(channel * k * n + path)[:, None]
-            + torch.arange(k, device=self.device) * n,
             threshold=u[:, 1] * self.params.incident_thinning_bound,
             age=age,
-            report_age=age + (J - 1 - j).to(self.dtype) * dt,
-            jump=-mark * torch.exp(-self.jump_decay_rate[channel] * age),
-            filter_gain=torch.exp(-age[:, None] * self.active_rates),
-            state_mark_sq=torch.where(channel == 0, mark * mark, 0.0),
+            mark=mark,
+            jump=-mark * torch.exp(-self.jump_decay_rate.index_select(0, channel) * age),
             bounds=[0, *per_step],
             overflow=overflow,
         )
@@ -429,7 +433,9 @@ class Simulator:
         overflow = cand.overflow.clone()
         if hits.numel() == 0:
             return ages, mask, overflow
-        path, channel, age = cand.path[hits], cand.channel[hits], cand.report_age[hits]
+        path, channel = cand.path[hits], cand.channel[hits]
+        remaining = (self.steps_per_decision - 1 - cand.microstep_in_interval[hits]).to(self.dtype)
+        age = cand.age[hits] + remaining * self.params.microstep  # to the interval's end
         group, order = torch.sort(path * 2 + channel, stable=True)
         rank = torch.arange(len(group), device=self.device) - torch.searchsorted(group, group)
         path, channel, age = path[order], channel[order], age[order]
@@ -456,14 +462,12 @@ class _Candidates:
 
     path: torch.Tensor
     channel: torch.Tensor
+    microstep_in_interval: torch.Tensor
     cell: torch.Tensor  # flat index of (channel, path) in [2, n]: lambda, and the (X, R) pair
-    filter_target: torch.Tensor  # [m, K] flat indices of its filters in z [2, K, n]
     threshold: torch.Tensor  # accepted when lambda exceeds this (acceptance uniform x bound)
     age: torch.Tensor  # to the end of the candidate's microstep
-    report_age: torch.Tensor  # to the end of the decision interval
+    mark: torch.Tensor  # M^S (state) or M^A (action)
     jump: torch.Tensor  # -M e^{-rate age}: the change of X (state) or R (action) at the end
-    filter_gain: torch.Tensor  # e^{-beta_k age} on the active filters
-    state_mark_sq: torch.Tensor  # (M^S)^2 for state incidents, 0 otherwise
     bounds: list[int]
     overflow: torch.Tensor  # [n] a cell drew more candidates than the capacity
 
