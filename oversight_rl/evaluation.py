@@ -134,7 +134,7 @@ class Evaluator:
         n = env.batch_size[0]
         env.set_seed(self.seed)
         td = env.reset()
-        f64 = dict(dtype=torch.float64, device=self.device)
+        f64 = {"dtype": torch.float64, "device": self.device}
         components = torch.zeros(n, 8, **f64)
         reward = torch.zeros(n, **f64)
         human_time = torch.zeros(n, **f64)

@@ -56,11 +56,11 @@ class KernelFit:
         return np.exp(-np.multiply.outer(r, self.rates)) @ self.weights
 
     def describe(self) -> str:
-        lines = [
+        header = (
             f"exponential-mixture fit: {self.n_nonzero} of {len(self.rates)} weights non-zero, "
-            f"residual RMS {self.residual_rms:.3e}, max |error| {self.max_abs_error:.3e}",
-            "   k   beta_k      w_k",
-        ]
+            f"residual RMS {self.residual_rms:.3e}, max |error| {self.max_abs_error:.3e}"
+        )
+        lines = [header, "   k   beta_k      w_k"]
         for k, (rate, w) in enumerate(zip(self.rates, self.weights), start=1):
             lines.append(f"  {k:2d}  {rate:6.3f}  {w:.6e}")
         return "\n".join(lines)

@@ -114,21 +114,23 @@ class ModelParams:
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
         positive = (
-            "horizon decision_interval microstep action_max effort_max switch_rate_max delta "
-            "kernel_rho kernel_beta error_reversion filter_rate_step incident_thinning_bound "
-            "switch_thinning_bound error_vol_half"
-        ).split()
+            "horizon", "decision_interval", "microstep", "action_max", "effort_max",
+            "switch_rate_max", "delta", "kernel_rho", "kernel_beta", "error_reversion",
+            "filter_rate_step", "incident_thinning_bound", "switch_thinning_bound",
+            "error_vol_half",
+        )  # fmt: skip
         non_negative = (
-            "sigma0 sigma1 gamma0 gamma1 human_fixed_cost human_action_cost human_effort_cost "
-            "ai_fixed_cost qv_penalty switch_rate_cost switch_fee baseline_state baseline_action "
-            "excitation_ss excitation_sa excitation_as excitation_aa state_mark_low "
-            "action_mark_low error_vol_scale error_vol_base error_vol_gain excitation_scale "
-            "human_cost_scale switch_fee_scale"
-        ).split()
+            "sigma0", "sigma1", "gamma0", "gamma1", "human_fixed_cost", "human_action_cost",
+            "human_effort_cost", "ai_fixed_cost", "qv_penalty", "switch_rate_cost", "switch_fee",
+            "baseline_state", "baseline_action", "excitation_ss", "excitation_sa",
+            "excitation_as", "excitation_aa", "state_mark_low", "action_mark_low",
+            "error_vol_scale", "error_vol_base", "error_vol_gain", "excitation_scale",
+            "human_cost_scale", "switch_fee_scale",
+        )  # fmt: skip
         for name in fields(self):
             value = getattr(self, name.name)
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"ModelParams.{name.name} must be a number, got {value!r}")
+                raise TypeError(f"ModelParams.{name.name} must be a number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"ModelParams.{name.name} must be finite, got {value!r}")
         for name in positive:

@@ -21,7 +21,7 @@ from scipy.stats import poisson
 
 from oversight_rl.kernel import fit_kernel
 from oversight_rl.noise import CommonNoise, box_muller, hash_to_uniform
-from oversight_rl.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.params import ModelParams
 from oversight_rl.recommender import NominalRecommender
 
 HUMAN, AI = 0, 1
@@ -371,16 +371,24 @@ class Simulator:
         u = hash_to_uniform(self.noise.microstep_hashes(state.key, state.microstep, J), self.dtype)
         w_x, w_r = box_muller(u[..., 0], u[..., 1])
         candidate_u = u[..., 2:4].contiguous()  # inverse-CDF Poisson counts, resolved later
-        switch_counts = torch.searchsorted(self.switch_cdf, u[..., 4].contiguous())
-        # accepted switch <=> min of the candidates' acceptance uniforms < nu / nu_bar; with
-        # n candidates that min is below x exactly when v > (1 - x)^n for one uniform v
-        keep = (1.0 - nu / self.params.switch_thinning_bound) ** switch_counts
+        # switch candidates: Poisson counts by inverse CDF, resolved only where non-zero; an
+        # accepted switch <=> the least acceptance uniform of the n candidates is below
+        # x = nu / nu_bar, which for one uniform v happens exactly when v > (1 - x)^n
+        n = nu.shape[0]
+        cells = (u[..., 4] > self.switch_cdf[0]).view(-1).nonzero().squeeze(1)
+        counts = torch.searchsorted(self.switch_cdf, u[..., 4].reshape(-1)[cells])
+        path = cells % n
+        keep = (1.0 - nu / self.params.switch_thinning_bound).index_select(0, path) ** counts
+        flips = torch.zeros(u.shape[:2], dtype=torch.bool, device=self.device)
+        flips.view(-1)[cells] = u[..., 5].reshape(-1)[cells] > keep
+        overflow = torch.zeros(n, dtype=torch.bool, device=self.device)
+        overflow[path[counts > self.capacity]] = True
         return _IntervalNoise(
             w_x=w_x.mul_(self.x_noise_scale),
             w_r=w_r.mul_(self.r_noise_scale * self.params.error_vol_scale),
             candidate_u=candidate_u,
-            flips=u[..., 5] > keep,
-            overflow=(switch_counts > self.capacity).any(0),
+            flips=flips,
+            overflow=overflow,
         )
 
     def _candidates(self, state: SimState, noise: _IntervalNoise) -> _Candidates:

@@ -9,9 +9,9 @@ import torch
 
 os.environ.setdefault("WANDB_MODE", "offline")
 
-from oversight_rl.envs import TurbulentOversightEnv  # noqa: E402
-from oversight_rl.params import ModelParams  # noqa: E402
-from oversight_rl.recommender import NominalRecommender  # noqa: E402
+from oversight_rl.envs import TurbulentOversightEnv
+from oversight_rl.params import ModelParams
+from oversight_rl.recommender import NominalRecommender
 
 
 @pytest.fixture(scope="session")

@@ -18,7 +18,7 @@ from oversight_rl.params import ModelParams
 from oversight_rl.simulator import HUMAN
 
 N = 4096
-QUIET = dict(baseline_state=0.0, baseline_action=0.0)  # no incidents at all
+QUIET = {"baseline_state": 0.0, "baseline_action": 0.0}  # no incidents at all
 
 
 def test_ou_moments_without_incidents(make_env):
@@ -26,7 +26,7 @@ def test_ou_moments_without_incidents(make_env):
     p = ModelParams(**QUIET)
     env = make_env(p, batch_size=N, initial_regime=HUMAN, seed=11)
     a, e = 0.6, 0.4
-    state, outcomes = run_constant(env, a, e, 0.0, steps=40)
+    state, _ = run_constant(env, a, e, 0.0, steps=40)
     t = 40 * p.decision_interval
     sigma2 = (p.sigma0 + p.sigma1 * a) ** 2 + p.gamma0**2
     mean_x = a / p.delta * (1 - math.exp(-p.delta * t))
@@ -103,7 +103,7 @@ def test_state_mark_qv_and_jump_penalty(make_env):
     """The jump part of [X]_T has mean E[(M^S)^2] E[N^S_T]; its penalty is (eta/2) of it."""
     p = ModelParams()
     env = make_env(p, batch_size=N, initial_regime=HUMAN, seed=9)
-    state, outcomes = run_constant(env, 0.5, 0.5, 0.0)
+    _, outcomes = run_constant(env, 0.5, 0.5, 0.0)
     jump_penalty = torch.stack([o.reward_components[:, 7] for o in outcomes]).sum(0)
     jump_qv = -jump_penalty / (0.5 * p.qv_penalty)
     expected = p.state_mark_second_moment * discrete_mean_counts(p, 0.5)[0]

@@ -7,9 +7,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from oversight_rl.params import ModelParams
+from oversight_rl.params import REWARD_COMPONENTS, ModelParams
 from oversight_rl.recommender import NominalRecommender
-from oversight_rl.simulator import AI, HUMAN, REWARD_COMPONENTS, SimState, Simulator
+from oversight_rl.simulator import AI, HUMAN, SimState, Simulator
 
 ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
 
@@ -157,9 +157,9 @@ class TurbulentOversightEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None
         if tensordict is not None:
-            if "_reset" in tensordict.keys():
+            if "_reset" in tensordict:
                 mask = tensordict.get("_reset").reshape(self.batch_size)
-            if "initial_regime" in tensordict.keys():
+            if "initial_regime" in tensordict:
                 regime = self._regimes(tensordict.get("initial_regime").reshape(-1), self.numel())
                 self.initial_regime = (
                     regime if mask is None else torch.where(mask, regime, self.initial_regime)

@@ -1,0 +1,35 @@
+"""The power-law kernel's exponential-mixture fit on the public filter grid."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+
+from oversight_rl.kernel import fit_kernel, power_law_kernel
+from oversight_rl.params import ModelParams
+
+
+def test_fit_is_non_negative_sparse_and_accurate():
+    p = ModelParams()
+    fit = fit_kernel(p)
+    np.testing.assert_allclose(fit.rates, np.arange(1, 21) / 4)
+    assert (fit.weights >= 0).all() and 1 <= fit.n_nonzero < 20
+    r = np.linspace(0, p.horizon, 997)
+    error = np.abs(fit(r) - power_law_kernel(r, p.kernel_rho, p.kernel_beta))
+    assert error.max() <= fit.max_abs_error + 1e-12 and fit.max_abs_error < 0.01
+    assert fit.residual_rms < 1e-3
+    np.testing.assert_array_equal(fit.active, np.flatnonzero(fit.weights))
+
+
+def test_fit_follows_the_kernel_parameters():
+    slow, fast = fit_kernel(ModelParams(kernel_beta=1.2)), fit_kernel(ModelParams(kernel_beta=3.0))
+    # a heavier tail puts more weight on the slow filters
+    assert slow.weights[:4].sum() > fast.weights[:4].sum()
+
+
+def test_command_prints_the_fit():
+    out = subprocess.run([sys.executable, "-m", "oversight_rl.kernel"], capture_output=True,
+                         text=True, check=True, timeout=120).stdout
+    assert "weights non-zero" in out and "residual RMS" in out and len(out.splitlines()) == 22
