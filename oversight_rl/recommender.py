@@ -394,6 +394,11 @@ class NominalRecommender:
         self._dx, self._x_table = dx, x_table
         self._flat: dict[tuple[str, torch.device, torch.dtype], tuple[torch.Tensor, ...]] = {}
 
+    def solves(self, params: ModelParams) -> bool:
+        """Whether this recommender was solved for ``params`` (the fields the AI's own problem
+        uses: horizon, dynamics, rewards, the AI cost and the QV penalty)."""
+        return all(getattr(self.params, f) == getattr(params, f) for f in _PARAM_FIELDS)
+
     def action(self, t: torch.Tensor | float, x: torch.Tensor) -> torch.Tensor:
         """``a*(t, x)``: bilinear in the table, the affine-tail action outside its x-range.
 

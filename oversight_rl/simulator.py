@@ -154,6 +154,11 @@ class Simulator:
         self.params = p = params
         self.dtype, self.device = dtype, torch.device(device)
         self.recommender = recommender if recommender is not None else NominalRecommender(p)
+        if not self.recommender.solves(p):
+            raise ValueError(
+                "the recommender was solved for other parameters (horizon, dynamics, rewards, "
+                "AI cost or QV penalty differ); pass NominalRecommender(params) or None"
+            )
         self.max_reported_incidents = int(max_reported_incidents)
         self.kernel = fit_kernel(p)
         self.steps_per_decision = p.microsteps_per_decision
@@ -167,8 +172,8 @@ class Simulator:
         dt = p.microstep
         active = self.kernel.active
         self.active_rates = t(self.kernel.rates[active])
-        self.filter_decay = torch.exp(-self.active_rates * dt)
-        self.filter_decay = self.filter_decay[:, None]  # loop layout [channel, filter, path]
+        self.filter_decay = torch.exp(-self.active_rates * dt)[:, None]  # [filter, 1]: loop
+        # layout of the filters is [channel, filter, path]
         self.filter_index = torch.arange(len(active), device=self.device)[None, :]
         self.kernel_weights = t(self.kernel.weights[active])[:, None]
         self.excitation_cols = t(p.excitation_matrix)[:, :, None]  # A_ij as [i, j, 1]

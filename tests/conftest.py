@@ -24,12 +24,14 @@ def recommender() -> NominalRecommender:
 def make_env(recommender):
     """Build a ``TurbulentOversightEnv`` that shares the session's recommender.
 
-    The recommender depends only on the project-problem parameters (delta, sigma, f, g, the
-    AI cost and eta), which the tests here leave at baseline unless they pass their own.
+    The recommender depends only on the AI's own problem (horizon, delta, sigma, f, g, the AI
+    cost and eta); for other values of those the env solves or loads its own.
     """
 
     def factory(params: ModelParams | None = None, **kwargs) -> TurbulentOversightEnv:
         kwargs.setdefault("dtype", torch.float64)
-        return TurbulentOversightEnv(params, recommender=recommender, **kwargs)
+        params = params or ModelParams()
+        shared = recommender if recommender.solves(params) else None
+        return TurbulentOversightEnv(params, recommender=shared, **kwargs)
 
     return factory

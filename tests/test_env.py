@@ -7,6 +7,7 @@ import torch
 from helpers import constant_action, run_constant
 from torchrl.envs.utils import check_env_specs
 
+from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.params import ModelParams
 from oversight_rl.simulator import AI, HUMAN, Simulator
 
@@ -170,3 +171,8 @@ def test_bad_env_arguments(make_env):
         make_env(batch_size=0)
     with pytest.raises(ValueError, match="dtype"):
         make_env(batch_size=2, dtype=torch.float16)
+
+
+def test_recommender_of_other_parameters_is_refused(recommender):
+    with pytest.raises(ValueError, match="recommender was solved for other parameters"):
+        TurbulentOversightEnv(ModelParams(horizon=0.5), recommender=recommender)
