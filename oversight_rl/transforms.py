@@ -37,10 +37,14 @@ def filter_update(
         rates: ``[K]`` filter rates.
     """
     out = filters * torch.exp(-elapsed[..., None] * rates)
-    hits = mask.nonzero(as_tuple=True)
-    if hits[0].numel():
-        gains = torch.exp(-ages[hits][:, None] * rates)
-        out = out.index_put(hits[:-1], gains, accumulate=True)
+    flat_mask = mask.reshape(-1, *mask.shape[-2:])
+    rows = flat_mask.flatten(1).any(1).nonzero().squeeze(1)  # most paths saw no incident
+    if rows.numel():
+        row, channel, slot = flat_mask.index_select(0, rows).nonzero(as_tuple=True)
+        row = rows[row]
+        gains = torch.exp(-ages.reshape(flat_mask.shape)[row, channel, slot][:, None] * rates)
+        out = out.reshape(-1, *out.shape[-2:]).index_put((row, channel), gains, accumulate=True)
+        out = out.reshape(filters.shape)
     return out
 
 
