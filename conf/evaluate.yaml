@@ -5,6 +5,8 @@ defaults:
   - policy: pure_ai
   - _self_
 
+checkpoint: null  # a training run folder or checkpoint file; replaces policy when set
+
 hydra:
   job:
     chdir: false

@@ -3,6 +3,7 @@
     python -m oversight_rl.evaluate policy=pure_ai
     python -m oversight_rl.evaluate policy=constant policy.action=0.3 eval.paths=1024
     python -m oversight_rl.evaluate --multirun policy=constant env.params.excitation_scale=0.5,1,1.5
+    python -m oversight_rl.evaluate checkpoint=outputs/train/hawkes_ppo/<date>   # a trained policy
 
 The run folder (Hydra's output directory) receives ``summary.json`` (per start), ``table.md``
 and ``run_info.json`` (seed, versions, commit, wall time); ``.hydra/`` holds the composed config.
@@ -30,12 +31,18 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     """Evaluate the configured policy and write the run folder; returns the summary."""
     check_eval_config(cfg.eval)
     params = model_params(cfg.env)
-    policy = instantiate(cfg.policy)
+    if cfg.get("checkpoint"):
+        from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
+
+        policy = load_policy(cfg.checkpoint)
+    else:
+        policy = instantiate(cfg.policy)
     evaluator = Evaluator(
         params,
         paths=cfg.eval.paths,
         seed=cfg.eval.seed,
         starts=list(cfg.eval.starts),
+        filters=getattr(policy, "filters", True),
         dtype=torch_dtype(cfg.env.dtype),
         device=cfg.env.device,
         max_reported_incidents=cfg.env.max_reported_incidents,

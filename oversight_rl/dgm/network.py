@@ -119,8 +119,12 @@ class DGMValue(nn.Module):
         self.horizon = float(params.horizon)
         self.offset = float(offset)
         self.net = DGMNet(in_features, width, depth)
+        scale, shift = torch.ones(in_features), torch.zeros(in_features)
+        scale[0], shift[0] = 2.0 / self.horizon, -1.0  # t -> 2 t / T - 1
+        self.register_buffer("input_scale", scale)
+        self.register_buffer("input_shift", shift)
 
     def forward(self, s: torch.Tensor) -> torch.Tensor:
         t, x = s[..., 0], s[..., 1]
-        scaled = torch.cat([(2.0 / self.horizon * t - 1.0).unsqueeze(-1), s[..., 1:]], dim=-1)
-        return self.params.terminal_reward(x) + (self.horizon - t) * (self.offset + self.net(scaled))
+        f = self.net(torch.addcmul(self.input_shift, s, self.input_scale))
+        return self.params.terminal_reward(x) + (self.horizon - t) * (self.offset + f)

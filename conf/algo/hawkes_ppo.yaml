@@ -1,0 +1,8 @@
+# Hawkes-PPO (spec section 7): PPO on the 46-number observation with the Hawkes filter bank
+defaults:
+  - ppo_schema
+  - _self_
+
+name: hawkes_ppo
+label: Hawkes-PPO
+filters: true

@@ -1,0 +1,8 @@
+# PPO without filters (spec section 8): Hawkes-PPO with the 40 filter inputs held at zero
+defaults:
+  - ppo_schema
+  - _self_
+
+name: ppo
+label: PPO
+filters: false

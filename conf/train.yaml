@@ -1,0 +1,30 @@
+# python -m oversight_rl.train [algo=hawkes_ppo|ppo] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
+#   resume=<run folder>   continue an interrupted run where its last checkpoint stopped
+defaults:
+  - env: baseline
+  - eval: training
+  - algo: hawkes_ppo
+  - model: mlp
+  - collector: default
+  - logger: csv
+  - report: default
+  - _self_
+  - experiment: paper
+
+seed: 0                         # training seed: initial weights, exploration, training paths
+resume: null                    # a run folder (or checkpoint file) to continue
+stop_after_rollouts: null       # stop (resumably) after this many rollouts in total
+checkpoint_every_rollouts: 1    # rollouts between resumable checkpoints (checkpoints/last.pt)
+progress: true
+threads: 1                      # torch intra-op threads (null: torch's default). One thread is
+                                # robust on a shared 2-core machine: with 2 threads, any other
+                                # busy process slows training 7-45x (OpenMP barriers).
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/train/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${hydra.job.override_dirname}

@@ -1,0 +1,36 @@
+"""Learners of the shared training loop, by the ``algo.learner`` name of their config."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from oversight_rl.algorithms.base import Learner, dataclass_from
+from oversight_rl.algorithms.ppo import PPO, PPOConfig
+from oversight_rl.models.policy import ModelConfig
+
+LEARNERS = {"ppo": (PPOConfig, PPO)}  # algo.learner -> (config schema, learner class)
+
+
+def make_learner(
+    algo: Mapping, model: Mapping, observation_dim: int, control_high: Sequence[float]
+) -> Learner:
+    """The learner that ``algo.learner`` names, built from plain or Hydra configs.
+
+    Examples:
+        >>> learner = make_learner({"learner": "ppo", "filters": False}, {}, 46, (1.0, 1.0, 4.0))
+        >>> learner.filters
+        False
+    """
+    name = algo.get("learner", "ppo")
+    if name not in LEARNERS:
+        raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
+    schema, cls = LEARNERS[name]
+    return cls(
+        dataclass_from(schema, algo, "algo"),
+        dataclass_from(ModelConfig, model, "model"),
+        observation_dim,
+        control_high,
+    )
+
+
+__all__ = ["LEARNERS", "PPO", "Learner", "PPOConfig", "make_learner"]

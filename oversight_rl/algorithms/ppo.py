@@ -1,0 +1,294 @@
+"""Hawkes-PPO and PPO (spec sections 7 and 8): TorchRL's ClipPPOLoss on regime-routed networks.
+
+Per rollout ``[envs, decisions]``:
+
+1. rewards are divided by ``reward_scale`` (50);
+2. TorchRL's GAE (``gamma = 1``, ``lambda = 0.95``) computes advantages and value targets once,
+   with the critic frozen: the bootstrap value of a transition is the routed critic evaluated on
+   the *next* observation, hence with the next observation's regime; terminal transitions are
+   not bootstrapped and traces stop at episode ends;
+3. the advantages are standardised over the whole rollout (not per minibatch);
+4. ``epochs`` passes of shuffled minibatches through :class:`~torchrl.objectives.ClipPPOLoss`
+   (clip 0.2, entropy 0.003 on the closed-form latent Gaussian entropy, value loss
+   ``0.5 (V - R)^2``), with separate Adam optimisers and gradient-norm caps for actor and critic,
+   learning rates multiplied by :func:`lr_factor`.
+
+``filters=False`` is the unfiltered PPO: the same learner on an environment whose filter bank is
+disabled (the 40 filter inputs stay zero).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import ClipPPOLoss, ValueEstimators
+
+from oversight_rl.algorithms.base import check_range
+from oversight_rl.models.policy import DeterministicPolicy, ModelConfig, make_actor, make_critic
+
+TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
+LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
+LOSS_METRICS = (
+    "loss_objective",
+    "loss_critic",
+    "loss_entropy",
+    "entropy",
+    "clip_fraction",
+    "kl_approx",
+    "explained_variance",
+    "ESS",
+    "max_ratio",
+    "mean_ratio",
+)
+
+
+@dataclass
+class PPOConfig:
+    """Hyper-parameters of PPO (spec section 7); the schema of the Hydra ``algo`` group.
+
+    ``name`` is the algo choice (``hawkes_ppo``, ``ppo``), ``label`` the method's name in tables
+    and figures, ``filters`` whether the learner sees the Hawkes filter bank. The learning-rate
+    factor is 1 up to ``lr_decay_start`` transitions, then a cosine down to ``lr_final_factor`` at
+    ``lr_decay_end``, then constant.
+    """
+
+    name: str = "hawkes_ppo"
+    label: str = "Hawkes-PPO"
+    learner: str = "ppo"
+    filters: bool = True
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.003
+    critic_coeff: float = 0.5
+    gamma: float = 1.0
+    lmbda: float = 0.95
+    reward_scale: float = 50.0
+    standardize_advantage: bool = True
+    epochs: int = 4
+    minibatch_size: int = 4096
+    actor_lr: float = 3e-4
+    critic_lr: float = 5e-4
+    actor_max_grad_norm: float = 1.0
+    critic_max_grad_norm: float = 5.0
+    lr_decay_start: int = 3_932_160
+    lr_decay_end: int = 11_796_480
+    lr_final_factor: float = 0.1
+
+
+def check_ppo_config(cfg: PPOConfig, rollout_size: int | None = None) -> None:
+    """Validate a PPO config; ``ValueError`` names the field and its allowed range.
+
+    Args:
+        cfg: the config.
+        rollout_size: transitions per rollout (``envs x decisions``); the minibatch may not
+            exceed it.
+    """
+    check_range("algo.clip_epsilon", cfg.clip_epsilon, 0.0, 1.0, low_open=True, high_open=True)
+    check_range("algo.entropy_coeff", cfg.entropy_coeff, 0.0)
+    check_range("algo.critic_coeff", cfg.critic_coeff, 0.0, low_open=True)
+    check_range("algo.gamma", cfg.gamma, 0.0, 1.0, low_open=True)
+    check_range("algo.lmbda", cfg.lmbda, 0.0, 1.0)
+    check_range("algo.reward_scale", cfg.reward_scale, 0.0, low_open=True)
+    for name in ("actor_lr", "critic_lr", "actor_max_grad_norm", "critic_max_grad_norm"):
+        check_range(f"algo.{name}", getattr(cfg, name), 0.0, low_open=True)
+    for name in ("epochs", "minibatch_size"):
+        value = getattr(cfg, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"algo.{name}={value!r} is out of range; allowed: integers >= 1")
+    if rollout_size is not None and cfg.minibatch_size > rollout_size:
+        raise ValueError(
+            f"algo.minibatch_size={cfg.minibatch_size} is out of range; "
+            f"allowed: [1, {rollout_size}] "
+            f"(the rollout size collector.envs x collector.decisions_per_rollout)"
+        )
+    check_range("algo.lr_decay_start", cfg.lr_decay_start, 0)
+    check_range("algo.lr_decay_end", cfg.lr_decay_end, cfg.lr_decay_start, low_open=True)
+    check_range("algo.lr_final_factor", cfg.lr_final_factor, 0.0, 1.0, low_open=True)
+
+
+def lr_factor(n: int, start: int, end: int, final: float) -> float:
+    """The learning-rate multiplier ``c(n)`` after ``n`` transitions.
+
+    ``c = 1`` for ``n <= start``,
+    ``final + (1 - final) (1 + cos(pi (n - start) / (end - start))) / 2``
+    in between, ``final`` for ``n >= end``.
+
+    Examples:
+        >>> [round(lr_factor(n, 100, 300, 0.1), 12) for n in (0, 200, 400)]
+        [1.0, 0.55, 0.1]
+    """
+    if n <= start:
+        return 1.0
+    if n >= end:
+        return float(final)
+    return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * (n - start) / (end - start)))
+
+
+class PPO:
+    """Clipped PPO on regime-routed actors and critics.
+
+    Args:
+        config: the hyper-parameters.
+        model: network sizes and initialisation.
+        observation_dim: length of the observation vector (46).
+        control_high: upper bounds ``(a_max, e_max, nu_max)`` of the physical controls.
+
+    Examples:
+        >>> ppo = PPO(PPOConfig(), ModelConfig(), 46, (1.0, 1.0, 4.0))
+        >>> sorted(ppo.state_dict())
+        ['actor', 'actor_optim', 'critic', 'critic_optim']
+    """
+
+    rollout_keys = (
+        "observation",
+        "regime",
+        "latent",
+        "latent_log_prob",
+        "action",
+        ("next", "observation"),
+        ("next", "regime"),
+        ("next", "reward"),
+        ("next", "done"),
+        ("next", "terminated"),
+    )
+
+    def __init__(
+        self,
+        config: PPOConfig,
+        model: ModelConfig,
+        observation_dim: int,
+        control_high: Sequence[float],
+    ) -> None:
+        check_ppo_config(config)
+        self.config, self.filters = config, bool(config.filters)
+        self.actor, self.collection_policy = make_actor(model, observation_dim, control_high)
+        self.critic = make_critic(model, observation_dim)
+        self.loss = ClipPPOLoss(
+            self.actor,
+            self.critic,
+            clip_epsilon=config.clip_epsilon,
+            entropy_bonus=True,
+            entropy_coeff=config.entropy_coeff,
+            critic_coeff=config.critic_coeff,
+            loss_critic_type="l2",  # (V - R)^2, times critic_coeff = 0.5
+            normalize_advantage=False,  # standardised once over the whole rollout instead
+            functional=False,
+        )
+        self.loss.set_keys(reward=TRAIN_REWARD)
+        # deactivate_vmap: the routed critic selects rows by regime, which vmap cannot batch
+        self.loss.make_value_estimator(
+            ValueEstimators.GAE,
+            gamma=config.gamma,
+            lmbda=config.lmbda,
+            time_dim=-1,
+            deactivate_vmap=True,
+        )
+        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+
+    # ------------------------------------------------------------------ per rollout
+    def estimate(self, rollout: TensorDictBase) -> TensorDictBase:
+        """Scaled rewards, GAE advantages and value targets of a rollout ``[envs, decisions]``.
+
+        Writes ``("next", "train_reward")``, ``"state_value"``, ``("next", "state_value")``,
+        ``"value_target"``, ``"advantage"`` (standardised over the rollout if configured) and
+        ``"raw_advantage"``; the critic is not differentiated.
+        """
+        if rollout.batch_dims != 2:
+            raise ValueError(
+                f"a rollout is [envs, decisions], got batch size {tuple(rollout.batch_size)}"
+            )
+        rollout.set(
+            ("next", TRAIN_REWARD), rollout.get(("next", "reward")) / self.config.reward_scale
+        )
+        with torch.no_grad():
+            self.loss.value_estimator(rollout)
+        advantage = rollout.get("advantage")
+        rollout.set("raw_advantage", advantage)
+        if self.config.standardize_advantage:
+            rollout.set(
+                "advantage", (advantage - advantage.mean()) / advantage.std().clamp_min(1e-8)
+            )
+        return rollout
+
+    def set_learning_rates(self, transitions: int) -> float:
+        """Set both optimisers' learning rates for position ``transitions``; returns ``c(n)``."""
+        c = self.config
+        factor = lr_factor(transitions, c.lr_decay_start, c.lr_decay_end, c.lr_final_factor)
+        for optim, base in ((self.actor_optim, c.actor_lr), (self.critic_optim, c.critic_lr)):
+            for group in optim.param_groups:
+                group["lr"] = base * factor
+        return factor
+
+    def update(self, rollout: TensorDictBase, transitions: int) -> dict[str, float]:
+        """GAE, then ``epochs`` passes of shuffled minibatches (see the module docstring).
+
+        Args:
+            rollout: ``[envs, decisions]`` with :attr:`rollout_keys`.
+            transitions: transitions collected before this rollout (the schedule position).
+
+        Returns:
+            Metrics averaged over the minibatch steps: the loss terms and diagnostics of
+            ClipPPOLoss, the gradient norms before clipping, the learning-rate factor and the
+            raw advantage and value-target statistics.
+        """
+        c = self.config
+        factor = self.set_learning_rates(transitions)
+        rollout = self.estimate(rollout)
+        flat = rollout.select(*LOSS_KEYS).reshape(-1)
+        n = flat.shape[0]
+        sums: dict[str, float] = defaultdict(float)
+        steps = 0
+        for _ in range(c.epochs):
+            order = torch.randperm(n)
+            for first in range(0, n, c.minibatch_size):
+                out = self.loss(flat[order[first : first + c.minibatch_size]])
+                actor_loss = out["loss_objective"] + out["loss_entropy"]
+                self.actor_optim.zero_grad(set_to_none=True)
+                self.critic_optim.zero_grad(set_to_none=True)
+                (actor_loss + out["loss_critic"]).backward()
+                sums["actor_grad_norm"] += float(
+                    torch.nn.utils.clip_grad_norm_(self.actor.parameters(), c.actor_max_grad_norm)
+                )
+                sums["critic_grad_norm"] += float(
+                    torch.nn.utils.clip_grad_norm_(self.critic.parameters(), c.critic_max_grad_norm)
+                )
+                self.actor_optim.step()
+                self.critic_optim.step()
+                for key in LOSS_METRICS:
+                    sums[key] += float(out[key].detach())
+                steps += 1
+        metrics = {k: v / steps for k, v in sums.items()}
+        raw, target = rollout.get("raw_advantage"), rollout.get("value_target")
+        metrics.update(
+            lr_factor=factor,
+            advantage_mean=float(raw.mean()),
+            advantage_std=float(raw.std()),
+            value_target_mean=float(target.mean()),
+            updates=steps,
+        )
+        return metrics
+
+    # ------------------------------------------------------------------ deployment, checkpoints
+    def deploy_policy(self) -> DeterministicPolicy:
+        """The Gaussian-mean policy (shares the networks with this learner)."""
+        return DeterministicPolicy(self.collection_policy, self.filters, self.config.label)
+
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_optim": self.actor_optim.state_dict(),
+            "critic_optim": self.critic_optim.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        if "actor_optim" in state:
+            self.actor_optim.load_state_dict(state["actor_optim"])
+            self.critic_optim.load_state_dict(state["critic_optim"])

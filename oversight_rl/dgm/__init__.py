@@ -1,0 +1,35 @@
+"""Full-information benchmarks solved by the Deep Galerkin Method (spec section 6).
+
+* :mod:`~oversight_rl.dgm.network`: the gated DGM network and the terminal-condition ansatz;
+* :mod:`~oversight_rl.dgm.hjb`: the HJB residuals (Pure Human, oracle), greedy controls,
+  quadrature;
+* :mod:`~oversight_rl.dgm.collocation`: collocation distributions and the time curriculum;
+* :mod:`~oversight_rl.dgm.train`: the training loop, development checkpoints, residual audit;
+* :mod:`~oversight_rl.dgm.policy`: the deployed greedy policy for the evaluator;
+* :mod:`~oversight_rl.dgm.checkpoint`, :mod:`~oversight_rl.dgm.results`: saved networks and
+  solved-benchmark summaries; :mod:`~oversight_rl.dgm.config`: the Hydra schemas of
+  ``python -m oversight_rl.solve``.
+"""
+
+from oversight_rl.dgm.checkpoint import load_policy, load_solved
+from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
+from oversight_rl.dgm.hjb import OracleHJB, PureHumanHJB, StatePoints
+from oversight_rl.dgm.network import DGMNet, DGMValue
+from oversight_rl.dgm.policy import GreedyHJBPolicy
+from oversight_rl.dgm.train import TrainConfig, residual_audit, train
+
+__all__ = [
+    "CollocationConfig",
+    "CollocationSampler",
+    "DGMNet",
+    "DGMValue",
+    "GreedyHJBPolicy",
+    "OracleHJB",
+    "PureHumanHJB",
+    "StatePoints",
+    "TrainConfig",
+    "load_policy",
+    "load_solved",
+    "residual_audit",
+    "train",
+]

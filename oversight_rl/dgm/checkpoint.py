@@ -1,0 +1,85 @@
+"""Saving and loading solved benchmark networks (``network.pt`` in a solve run folder)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+
+from oversight_rl.dgm.hjb import BenchmarkHJB, OracleHJB, PureHumanHJB
+from oversight_rl.dgm.network import DGMValue
+from oversight_rl.dgm.policy import GreedyHJBPolicy
+from oversight_rl.params import ModelParams
+from oversight_rl.recommender import NominalRecommender
+
+CHECKPOINT_NAME = "network.pt"
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class NetworkSpec:
+    """What rebuilds a benchmark's networks: the benchmark, the architecture and the ansatz."""
+
+    benchmark: str
+    width: int
+    depth: int
+    offset: float
+
+
+def build_hjb(
+    benchmark: str,
+    params: ModelParams,
+    recommender: NominalRecommender | None = None,
+    quadrature: int = 3,
+) -> BenchmarkHJB:
+    """The HJB system of ``benchmark`` (``"pure_human"`` or ``"oracle"``)."""
+    if benchmark == "pure_human":
+        return PureHumanHJB(params, quadrature)
+    if benchmark == "oracle":
+        return OracleHJB(params, recommender, quadrature)
+    raise ValueError(f"benchmark={benchmark!r} is unknown; allowed: 'pure_human', 'oracle'")
+
+
+def build_values(hjb: BenchmarkHJB, spec: NetworkSpec, dtype=torch.float32) -> torch.nn.ModuleList:
+    """One :class:`DGMValue` per regime of ``hjb``, indexed by regime."""
+    return torch.nn.ModuleList(
+        DGMValue(hjb.params, hjb.in_features, spec.width, spec.depth, spec.offset)
+        for _ in hjb.regimes
+    ).to(dtype)
+
+
+def save_networks(path: Path, values: torch.nn.ModuleList, spec: NetworkSpec,
+                  params: ModelParams, **extra) -> None:
+    torch.save({"version": CHECKPOINT_VERSION, "spec": asdict(spec), "params": params.to_dict(),
+                "state_dict": values.state_dict(), **extra}, path)
+
+
+def load_solved(path: str | Path) -> tuple[BenchmarkHJB, torch.nn.ModuleList, NetworkSpec, dict]:
+    """The HJB system, the networks (selected checkpoint), their spec and the whole stored
+    dict of a ``network.pt`` (or of the run folder holding it)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / CHECKPOINT_NAME
+    if not path.is_file():
+        raise FileNotFoundError(f"no solved network at {path}")
+    data = torch.load(path, map_location="cpu", weights_only=False)
+    if data.get("version") != CHECKPOINT_VERSION:
+        raise ValueError(f"{path} has checkpoint version {data.get('version')}, "
+                         f"expected {CHECKPOINT_VERSION}")
+    spec, params = NetworkSpec(**data["spec"]), ModelParams(**data["params"])
+    recommender = NominalRecommender(params) if spec.benchmark == "oracle" else None
+    hjb = build_hjb(spec.benchmark, params, recommender)
+    values = build_values(hjb, spec, next(iter(data["state_dict"].values())).dtype)
+    values.load_state_dict(data["state_dict"])
+    return hjb, values, spec, data
+
+
+def load_policy(run_dir: str | Path, quadrature: int = 3) -> GreedyHJBPolicy:
+    """The deployed greedy policy of a solve run folder (for ``evaluate policy=dgm``).
+
+    The policy is only meaningful for the model parameters it was solved for; evaluate it with
+    the same ``env.params``.
+    """
+    hjb, values, _, _ = load_solved(run_dir)
+    return GreedyHJBPolicy(hjb, values, quadrature)

@@ -1,0 +1,210 @@
+"""Command line: solve a full-information benchmark HJB by DGM and evaluate its greedy policy.
+
+    python -m oversight_rl.solve benchmark=pure_human
+    python -m oversight_rl.solve benchmark=oracle
+    python -m oversight_rl.solve benchmark=oracle solve=smoke          # CI budget, seconds
+    python -m oversight_rl.solve benchmark=oracle env.params.excitation_scale=1.5
+
+The run folder (Hydra's output directory) receives ``network.pt`` (the selected checkpoint),
+``training_curve.csv`` (one row per update), ``dev.csv`` (development evaluations),
+``residual_audit.json`` (held-out residual of the selected checkpoint), ``summary.json`` (the
+evaluator's schema, per start: the Monte Carlo return of the greedy policy on ``eval.paths``
+common-noise paths with ``eval.seed``, the same paths as every other method),
+``benchmark.json`` (values with 90% intervals, the network's ``V(0, start)``, residual RMSEs,
+timings, command), ``table.md`` and ``run_info.json`` (with ``"method"``: "Oracle" or
+"Pure Human"); ``.hydra/`` holds the composed config.
+
+The comparison table and figure of the training entry point pick a solved benchmark up with
+``python -m oversight_rl.train ... report.compare=[outputs/solve/oracle/<run>]``; the evaluator
+re-evaluates one with ``python -m oversight_rl.evaluate policy=dgm policy.run_dir=<run>``.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig, OmegaConf
+
+from oversight_rl.config import STARTS, check_eval_config, model_params, torch_dtype
+from oversight_rl.dgm.checkpoint import (
+    CHECKPOINT_NAME,
+    NetworkSpec,
+    build_hjb,
+    build_values,
+    save_networks,
+)
+from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
+from oversight_rl.dgm.config import BENCHMARKS, register_solve_configs
+from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
+from oversight_rl.dgm.policy import GreedyHJBPolicy
+from oversight_rl.dgm.results import LABELS
+from oversight_rl.dgm.train import TrainConfig, residual_audit, train
+from oversight_rl.evaluation import Evaluator
+from oversight_rl.recommender import NominalRecommender
+from oversight_rl.run_folder import run_metadata, write_json
+from oversight_rl.stats import format_table
+
+register_solve_configs()
+
+
+def network_values(hjb: BenchmarkHJB, values, starts) -> dict[str, float]:
+    """The networks' ``V_i(0, x0, z = 0, zeta = r0)`` for each start ``i``."""
+    p = hjb.params
+    dtype = next(values[0].parameters()).dtype
+    one = torch.ones(1, dtype=dtype)
+    points = StatePoints(0.0 * one, p.x0 * one, torch.zeros(1, 2, hjb.n_filters, dtype=dtype),
+                         p.r0 * one if hjb.with_error else None)
+    with torch.no_grad():
+        row = hjb.inputs(points)
+        return {s: float(values[STARTS[s]](row)[0]) for s in starts}
+
+
+def _valid_means(records: dict[str, dict]) -> dict[str, float]:
+    out = {}
+    for start, r in records.items():
+        valid = ~r["invalid"]
+        out[start] = float(r["objective"][valid].mean()) if bool(valid.any()) else float("nan")
+    return out
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        path.write_text("")
+        return
+    with path.open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _train_config(cfg: DictConfig) -> TrainConfig:
+    names = TrainConfig.__dataclass_fields__
+    return TrainConfig(**{k: v for k, v in OmegaConf.to_container(cfg).items() if k in names})
+
+
+def solve(cfg: DictConfig, run_dir: Path) -> dict:
+    """Solve the configured benchmark, evaluate it and write the run folder.
+
+    Returns:
+        The content of ``benchmark.json``.
+    """
+    check_eval_config(cfg.eval)
+    bench, scfg = cfg.benchmark, cfg.solve
+    if bench.name not in BENCHMARKS:
+        raise ValueError(f"benchmark.name={bench.name!r} is unknown; allowed: {list(BENCHMARKS)}")
+    if scfg.dev_seed == cfg.eval.seed:
+        raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed: checkpoint selection "
+                         "must not see the evaluation paths")
+    if scfg.audit_seed == scfg.seed:
+        raise ValueError(f"solve.audit_seed={scfg.audit_seed} equals solve.seed: the audit batch "
+                         "must be held out")
+    if scfg.dev_paths < 2:
+        raise ValueError(f"solve.dev_paths={scfg.dev_paths} is out of range; allowed: >= 2")
+    if scfg.audit_points < 1:
+        raise ValueError(f"solve.audit_points={scfg.audit_points} is out of range; allowed: >= 1")
+    if scfg.threads is not None:
+        if scfg.threads < 1:
+            raise ValueError(f"solve.threads={scfg.threads} is out of range; allowed: >= 1 or null")
+        torch.set_num_threads(int(scfg.threads))
+    train_cfg = _train_config(scfg)
+    dtype = torch_dtype(scfg.dtype)
+    sim_dtype = torch_dtype(cfg.env.dtype)
+    params = model_params(cfg.env)
+    collocation = CollocationConfig(**OmegaConf.to_container(bench.collocation))
+    wall_start = time.perf_counter()
+
+    recommender = NominalRecommender(params)
+    hjb = build_hjb(bench.name, params, recommender, train_cfg.quadrature)
+    starts = [s for s in cfg.eval.starts if s in hjb.starts]
+    if not starts:
+        raise ValueError(f"eval.starts={list(cfg.eval.starts)} has none of the starts of "
+                         f"{bench.name}: {list(hjb.starts)}")
+    spec = NetworkSpec(bench.name, int(bench.width), int(bench.depth), float(bench.offset))
+    with torch.random.fork_rng():
+        torch.manual_seed(train_cfg.seed)
+        values = build_values(hjb, spec, dtype)
+    sampler = CollocationSampler(params, hjb.rates, collocation, hjb.with_error, dtype)
+    policy = GreedyHJBPolicy(hjb, values, int(bench.deploy_quadrature), name=LABELS[bench.name])
+
+    def evaluator(paths: int, seed: int) -> Evaluator:
+        return Evaluator(params, paths=paths, seed=seed, starts=starts, dtype=sim_dtype,
+                         device=cfg.env.device, recommender=recommender,
+                         max_reported_incidents=cfg.env.max_reported_incidents, progress=False)
+
+    dev = evaluator(int(scfg.dev_paths), int(scfg.dev_seed))
+    result = train(hjb, values, sampler, train_cfg, lambda: _valid_means(dev.run(policy)))
+
+    audit_points = sampler.sample(int(scfg.audit_points), None,
+                                  torch.Generator().manual_seed(int(scfg.audit_seed)))
+    audit = residual_audit(hjb, list(values), audit_points, int(scfg.audit_quadrature))
+    final = evaluator(int(cfg.eval.paths), int(cfg.eval.seed))
+    final.progress = bool(cfg.eval.progress)
+    eval_start = time.perf_counter()
+    summary = final.summarise(final.run(policy))
+    eval_seconds = time.perf_counter() - eval_start
+    predicted = network_values(hjb, values, starts)
+    wall = time.perf_counter() - wall_start
+
+    report = {
+        "benchmark": bench.name,
+        "label": LABELS[bench.name],
+        "value": {s: summary[s]["objective"] for s in starts},
+        "network_value": predicted,
+        "residual_rmse": {r: a["rmse"] for r, a in audit.items()},
+        "selected_update": result.best_update,
+        "selected_dev_score": result.best_score,
+        "updates": train_cfg.updates,
+        "batch_size": train_cfg.batch_size,
+        "eval": {"paths": int(cfg.eval.paths), "seed": int(cfg.eval.seed)},
+        "dev": {"paths": int(scfg.dev_paths), "seed": int(scfg.dev_seed)},
+        "seconds_per_update": result.seconds_per_update,
+        "train_seconds": result.train_seconds,
+        "dev_seconds": result.dev_seconds,
+        "eval_seconds": eval_seconds,
+        "wall_seconds": wall,
+        "threads": torch.get_num_threads(),
+    }
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_networks(run_dir / CHECKPOINT_NAME, values, spec, params,
+                  selected_update=result.best_update, dev=result.dev)
+    _write_csv(run_dir / "training_curve.csv", result.curve)
+    _write_csv(run_dir / "dev.csv", result.dev)
+    write_json(run_dir / "residual_audit.json", audit)
+    write_json(run_dir / "summary.json", summary)
+    label = LABELS[bench.name]
+    (run_dir / "table.md").write_text(
+        format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True) + "\n"
+    )
+    # "method" labels the run in the training report's comparison (train report.compare=[...])
+    info = run_metadata(int(cfg.eval.seed), wall_time_s=wall, train_seed=train_cfg.seed,
+                        method=label, benchmark=bench.name)
+    report["command"] = info["command"]
+    write_json(run_dir / "benchmark.json", report)
+    write_json(run_dir / "run_info.json", info)
+    _print_report(report)
+    print(f"\nwrote {run_dir} ({wall:.1f} s)")
+    return report
+
+
+def _print_report(report: dict) -> None:
+    print(f"\n{report['label']}: selected update {report['selected_update']} of "
+          f"{report['updates']}, {report['seconds_per_update'] * 1e3:.1f} ms per update")
+    for start, v in report["value"].items():
+        print(f"  {start}: Monte Carlo {v['mean']:.4f} [{v['ci_low']:.4f}, {v['ci_high']:.4f}]"
+              f"  network V(0) {report['network_value'][start]:.4f}")
+    for regime, rmse in report["residual_rmse"].items():
+        print(f"  held-out residual RMSE ({regime}): {rmse:.4f}")
+
+
+@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="solve")
+def main(cfg: DictConfig) -> None:
+    solve(cfg, Path(HydraConfig.get().runtime.output_dir))
+
+
+if __name__ == "__main__":
+    main()
