@@ -366,7 +366,7 @@ TABLE_COLUMNS = (
 
 def _cell(stat: dict[str, float], digits: int) -> str:
     def num(v: float) -> str:
-        return "n/a" if math.isnan(v) else f"{v:.{digits}f}"
+        return "n/a" if v is None or math.isnan(v) else f"{v:.{digits}f}"  # None: nan read from JSON
 
     return f"{num(stat['mean'])} [{num(stat['ci_low'])}, {num(stat['ci_high'])}]"
 

@@ -11,6 +11,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
+from oversight_rl.compare import main as compare
 from oversight_rl.evaluate import evaluate
 from oversight_rl.evaluation import Evaluator, paired_contrast
 from oversight_rl.params import ModelParams
@@ -118,3 +119,16 @@ def test_burst_needs_three_incidents_within_one_time_unit(evaluator):
         warnings.simplefilter("error")
         records = evaluator.run(PureAIPolicy())["ai_start"]
     assert not records["burst"][records["incidents"] < 3].any()
+
+
+def test_compare_assembles_the_method_comparison(tmp_path):
+    for policy in ("pure_ai", "constant"):
+        evaluate(_compose([f"policy={policy}", "eval.paths=16", "eval.progress=false"]),
+                 tmp_path / policy)
+    compare([str(tmp_path / "pure_ai"), str(tmp_path / "constant"), "--out", str(tmp_path / "c")])
+    table = (tmp_path / "c" / "table.md").read_text()
+    assert "| pure_ai |" in table and "| constant |" in table
+    assert (tmp_path / "c" / "method_comparison.png").stat().st_size > 0
+    evaluate(_compose(["policy=constant", "eval.paths=8", "eval.progress=false"]), tmp_path / "few")
+    with pytest.raises(SystemExit, match="different numbers of paths"):
+        compare([str(tmp_path / "pure_ai"), str(tmp_path / "few"), "--out", str(tmp_path / "d")])

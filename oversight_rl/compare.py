@@ -1,0 +1,60 @@
+"""Command line: the method comparison (spec section 9) from finished run folders.
+
+    python -m oversight_rl.compare outputs/reports/hawkes_ppo outputs/reports/ppo \\
+        outputs/reports/oracle outputs/reports/pure_human --out outputs/reports/comparison
+
+Each folder contributes its ``summary.json`` under the method name of its ``run_info.json``
+(a training run also contributes the benchmarks of its ``benchmarks.json``, e.g. Pure AI). The
+output folder receives ``table.md`` (objective of every method from both starts with 90%
+intervals, then all statistics) and ``method_comparison.png``. For a comparison on common noise
+the runs must share the evaluation seed (2024 by default everywhere) and the number of paths;
+the command checks the path counts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from oversight_rl import report
+
+
+def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
+    """``{method: summary}`` of the folders, and the path counts their summaries were run on."""
+    results, paths = {}, set()
+    for folder in folders:
+        info_file = folder / "run_info.json"
+        info = json.loads(info_file.read_text()) if info_file.exists() else {}
+        summary = json.loads((folder / "summary.json").read_text())
+        results[info.get("method", folder.name)] = summary
+        benchmarks = folder / "benchmarks.json"
+        if benchmarks.exists():
+            results.update(json.loads(benchmarks.read_text()))
+        paths |= {s["n_paths"] + s["invalid_paths"] for s in summary.values()}
+    return results, paths
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folders", nargs="+", type=Path, help="run folders with summary.json")
+    parser.add_argument("--out", type=Path, default=Path("outputs/comparison"))
+    args = parser.parse_args(argv)
+    results, paths = collect(args.folders)
+    if len(paths) > 1:
+        raise SystemExit(f"the runs were evaluated on different numbers of paths: {sorted(paths)}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = "\n".join([
+        "# Method comparison", "",
+        f"Sources: {', '.join(str(f) for f in args.folders)}", "",
+        "## Objective (90% intervals)", "", report.method_table(results), "",
+        "## All statistics", "", report.detail_table(results), "",
+    ])
+    (args.out / "table.md").write_text(table)
+    report.plot_method_comparison(results, args.out / "method_comparison.png")
+    print(table)
+    print(f"wrote {args.out / 'table.md'} and {args.out / 'method_comparison.png'}")
+
+
+if __name__ == "__main__":
+    main()
