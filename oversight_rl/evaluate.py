@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import hydra
+import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
@@ -30,6 +31,8 @@ register_configs()
 def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     """Evaluate the configured policy and write the run folder; returns the summary."""
     check_eval_config(cfg.eval)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
     params = model_params(cfg.env)
     if cfg.get("checkpoint"):
         from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
