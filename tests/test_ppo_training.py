@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -78,6 +79,9 @@ def test_default_config_is_the_paper_setting():
     assert _compose(["algo=ppo"]).algo.filters is False
 
 
+ORACLE_REPORT = Path(__file__).resolve().parents[1] / "outputs" / "reports" / "oracle"
+
+
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
@@ -91,6 +95,8 @@ def test_default_config_is_the_paper_setting():
         (["eval.dev_seed=0"], r"eval.dev_seed=0 equals the training seed"),
         (["logger.backend=mlflow"], r"logger.backend='mlflow' is unknown"),
         (["algo.learner=sac"], r"algo.learner='sac' is unknown"),
+        ([f"report.compare=[{ORACLE_REPORT}]"], r"report.compare: .* \[4096\] paths per start"),
+        (["report.compare=[/nonexistent]"], r"report.compare: /nonexistent has no summary.json"),
     ],
 )
 def test_bad_configuration_fails_at_start_up_with_a_clear_message(tmp_path, overrides, message):

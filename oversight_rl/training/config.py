@@ -10,7 +10,9 @@ learners' config classes; the yaml files hold only choices.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
@@ -118,6 +120,20 @@ def _int(name: str, value, low: int) -> int:
     return value
 
 
+def check_comparable(folder: Path, paths: int) -> None:
+    """A ``report.compare`` run must exist and be evaluated on the same number of common-noise
+    paths per start as this run (else its numbers are not paired with ours)."""
+    summary = folder / "summary.json"
+    if not summary.is_file():
+        raise ValueError(f"report.compare: {folder} has no summary.json")
+    theirs = {s["n_paths"] + s["invalid_paths"] for s in json.loads(summary.read_text()).values()}
+    if theirs != {paths}:
+        raise ValueError(
+            f"report.compare: {folder} was evaluated on {sorted(theirs)} paths per start, this "
+            f"run on eval.paths={paths}; compare runs evaluated on the same common-noise paths"
+        )
+
+
 def check_train_config(cfg: DictConfig) -> TrainSettings:
     """Validate a composed training config at start-up.
 
@@ -182,6 +198,8 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
             f"report.path_start={report.path_start!r} is unknown; allowed: {list(STARTS)}"
         )
     _int("report.path_candidates", report.path_candidates, 1)
+    for other in report.compare:
+        check_comparable(Path(other), evaluation.paths)
     stop = cfg.get("stop_after_rollouts")
     if stop is not None:
         _int("stop_after_rollouts", stop, 1)
