@@ -36,6 +36,7 @@ from torchrl.envs.utils import step_mdp
 # a module import: oversight_rl.evaluation itself imports oversight_rl.envs, which imports this
 from oversight_rl import evaluation
 from oversight_rl.config import DTYPES
+from oversight_rl.envs.turbulent_oversight import initial_regimes
 from oversight_rl.params import REWARD_COMPONENTS, ModelParams
 from oversight_rl.recommender import NominalRecommender
 from oversight_rl.simulator import AI, HUMAN
@@ -52,20 +53,6 @@ def _torch_dtype(dtype: str | torch.dtype) -> torch.dtype:
     return resolved
 
 
-def _regimes(value: Regimes, n: int) -> torch.Tensor:
-    """Per-path initial regimes from 0 (Human), 1 (AI), ``"split"`` or ``n`` entries."""
-    if isinstance(value, str):
-        if value != "split":
-            raise ValueError(f"initial_regime must be 0, 1, 'split' or {n} entries, got {value!r}")
-        return torch.tensor([HUMAN] * (n // 2) + [AI] * (n - n // 2))
-    array = np.asarray(value)
-    if array.shape not in ((), (n,)) or not np.isin(array, (HUMAN, AI)).all():
-        raise ValueError(
-            f"initial_regime must be 0 (Human), 1 (AI), 'split' or {n} such entries, got {value!r}"
-        )
-    return torch.as_tensor(np.broadcast_to(array, (n,)).astype(np.int64))
-
-
 def _make_env(
     params: ModelParams,
     batch_size: int,
@@ -79,7 +66,7 @@ def _make_env(
     return evaluation.make_env(
         params,
         batch_size,
-        _regimes(initial_regime, batch_size),
+        initial_regimes(initial_regime, batch_size),
         filters=filters,
         path_ids=path_ids,
         dtype=_torch_dtype(dtype),
@@ -240,7 +227,7 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             self._seeded = True
         request = TensorDict({}, batch_size=[1], device=self._env.device)
         if "initial_regime" in options:
-            regime = _regimes(options["initial_regime"], 1).to(self._env.device)
+            regime = initial_regimes(options["initial_regime"], 1).to(self._env.device)
             request.set("initial_regime", regime[:, None])
         self._td = self._env.reset(request)
         return _numpy(self._td.get("observation"))[0], _path_info(_info(self._td), 0)
@@ -358,7 +345,7 @@ class TurbulentOversightVectorEnv(VectorEnv):
         else:
             request = self._td.set("_reset", reset[:, None])
         if "initial_regime" in options:
-            regimes = _regimes(options["initial_regime"], self.num_envs).to(self._env.device)
+            regimes = initial_regimes(options["initial_regime"], self.num_envs).to(self._env.device)
             request.set("initial_regime", torch.where(reset, regimes, base.initial_regime)[:, None])
         self._td = self._env.reset(request)
         return _numpy(self._td.get("observation")), _masked(_info(self._td), mask)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
@@ -12,6 +15,24 @@ from oversight_rl.recommender import NominalRecommender
 from oversight_rl.simulator import AI, HUMAN, SimState, Simulator
 
 ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
+
+
+def initial_regimes(value: int | str | Sequence[int] | torch.Tensor, n: int) -> torch.Tensor:
+    """Per-path initial regimes (long, CPU) from 0 (Human), 1 (AI), ``"split"`` (first half
+    Human, second half AI) or ``n`` such entries."""
+    if isinstance(value, str):
+        if value != "split":
+            raise ValueError(f"initial_regime must be 0, 1, 'split' or {n} entries, got {value!r}")
+        out = torch.full((n,), AI, dtype=torch.long)
+        out[: n // 2] = HUMAN
+        return out
+    out = torch.as_tensor(np.asarray(value) if not torch.is_tensor(value) else value)
+    out = out.detach().cpu().long()
+    if out.shape not in ((), (n,)) or not bool(((out == HUMAN) | (out == AI)).all()):
+        raise ValueError(
+            f"initial_regime must be 0 (Human), 1 (AI), 'split' or {n} such entries, got {value!r}"
+        )
+    return out.expand(n).clone()
 
 
 class TurbulentOversightEnv(EnvBase):
@@ -78,7 +99,7 @@ class TurbulentOversightEnv(EnvBase):
         self.params = params if params is not None else ModelParams()
         self.sim = Simulator(self.params, recommender, dtype, device, max_reported_incidents)
         self.dtype = dtype
-        self.initial_regime = self._regimes(initial_regime, n)
+        self.initial_regime = initial_regimes(initial_regime, n).to(self.device)
         if path_ids is None:
             path_ids = torch.arange(n)
         if path_ids.shape != (n,):
@@ -160,7 +181,9 @@ class TurbulentOversightEnv(EnvBase):
             if "_reset" in tensordict:
                 mask = tensordict.get("_reset").reshape(self.batch_size)
             if "initial_regime" in tensordict:
-                regime = self._regimes(tensordict.get("initial_regime").reshape(-1), self.numel())
+                regime = initial_regimes(
+                    tensordict.get("initial_regime").reshape(-1), self.numel()
+                ).to(self.device)
                 self.initial_regime = (
                     regime if mask is None else torch.where(mask, regime, self.initial_regime)
                 )
@@ -202,18 +225,6 @@ class TurbulentOversightEnv(EnvBase):
                 f"[{lo:g}, {hi:g}] on {int(bad[..., column].sum())} path(s), e.g. "
                 f"{float(values[0]):g}; the env does not clip actions"
             )
-
-    def _regimes(self, regime: int | str | torch.Tensor, n: int) -> torch.Tensor:
-        if isinstance(regime, str):
-            if regime != "split":
-                raise ValueError(f"initial_regime must be 0, 1, 'split' or a tensor, got {regime!r}")
-            out = torch.full((n,), AI, dtype=torch.long)
-            out[: n // 2] = HUMAN
-        else:
-            out = torch.as_tensor(regime, dtype=torch.long).expand(n).clone()
-        if not bool(((out == HUMAN) | (out == AI)).all()):
-            raise ValueError(f"initial_regime entries must be 0 (Human) or 1 (AI), got {out.unique()}")
-        return out.to(self.device)
 
     def _observation(self, state: SimState, outcome) -> TensorDictBase:
         n, dtype, sim = self.batch_size, self.dtype, self.sim
