@@ -2,7 +2,9 @@
 
 ``phi(r) = (1 + rho r)^(-beta)`` is represented in the simulator by
 ``sum_k w_k exp(-beta_k r)`` on the public filter grid ``beta_k = k / 4``, with ``w_k >= 0``
-fitted by non-negative least squares on a fine grid of ``r in [0, T]``.
+fitted by non-negative least squares on the grid ``r = 0, h, ..., T`` with
+``h = ModelParams.kernel_fit_step`` (the decision interval 0.05 by default: 161 points, 5 non-zero
+weights at baseline).
 
 Run ``python -m oversight_rl.kernel`` to print the fit of the baseline parameters.
 """
@@ -17,8 +19,6 @@ from scipy.optimize import nnls
 
 from oversight_rl.params import ModelParams
 
-FIT_GRID_POINTS = 4001  # r-grid of the least-squares fit: spacing T / 4000 = 0.002 at baseline
-
 
 def power_law_kernel(r, rho: float, beta: float):
     """``phi(r) = (1 + rho r)^(-beta)``."""
@@ -30,6 +30,7 @@ class KernelFit:
     """Non-negative least-squares fit of the power-law kernel by an exponential mixture.
 
     Attributes:
+        grid_points: number of points of the fit grid.
         rates: the filter grid ``beta_k``.
         weights: the fitted ``w_k >= 0`` (zeros kept so the filter grid stays the public one).
         residual_rms: root-mean-square error of the fit on the fit grid.
@@ -40,6 +41,7 @@ class KernelFit:
     weights: np.ndarray
     residual_rms: float
     max_abs_error: float
+    grid_points: int
 
     @property
     def n_nonzero(self) -> int:
@@ -58,7 +60,8 @@ class KernelFit:
     def describe(self) -> str:
         header = (
             f"exponential-mixture fit: {self.n_nonzero} of {len(self.rates)} weights non-zero, "
-            f"residual RMS {self.residual_rms:.3e}, max |error| {self.max_abs_error:.3e}"
+            f"residual RMS {self.residual_rms:.3e}, max |error| {self.max_abs_error:.3e} "
+            f"on {self.grid_points} grid points"
         )
         lines = [header, "   k   beta_k      w_k"]
         for k, (rate, w) in enumerate(zip(self.rates, self.weights), start=1):
@@ -68,15 +71,22 @@ class KernelFit:
 
 def fit_kernel(params: ModelParams) -> KernelFit:
     """Fit the mixture weights for ``params`` (cached on the parameters that matter)."""
+    points = round(params.horizon / params.kernel_fit_step) + 1
     return _fit(
-        params.kernel_rho, params.kernel_beta, params.horizon, tuple(params.filter_rates.tolist())
+        params.kernel_rho,
+        params.kernel_beta,
+        params.horizon,
+        points,
+        tuple(params.filter_rates.tolist()),
     )
 
 
 @functools.lru_cache(maxsize=64)
-def _fit(rho: float, beta: float, horizon: float, rates: tuple[float, ...]) -> KernelFit:
+def _fit(
+    rho: float, beta: float, horizon: float, points: int, rates: tuple[float, ...]
+) -> KernelFit:
     rates_arr = np.asarray(rates)
-    r = np.linspace(0.0, horizon, FIT_GRID_POINTS)
+    r = np.linspace(0.0, horizon, points)
     target = power_law_kernel(r, rho, beta)
     design = np.exp(-np.multiply.outer(r, rates_arr))
     weights, _ = nnls(design, target, maxiter=50 * len(rates_arr))
@@ -86,6 +96,7 @@ def _fit(rho: float, beta: float, horizon: float, rates: tuple[float, ...]) -> K
         weights=weights,
         residual_rms=float(np.sqrt(np.mean(error**2))),
         max_abs_error=float(np.max(np.abs(error))),
+        grid_points=points,
     )
 
 

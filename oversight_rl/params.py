@@ -85,6 +85,9 @@ class ModelParams:
     excitation_aa: float = 0.4
     kernel_rho: float = 2.0
     kernel_beta: float = 1.5
+    # spacing of the r-grid 0, step, ..., horizon of the kernel's least-squares fit: the decision
+    # grid (161 points) gives the spec's 5 non-zero weights; a finer grid gives 6
+    kernel_fit_step: float = 0.05
     # marks: M^S ~ U[state_mark_low, state_mark_high], M^A ~ U[action_mark_low, action_mark_high]
     state_mark_low: float = 0.10
     state_mark_high: float = 0.45
@@ -116,7 +119,7 @@ class ModelParams:
         positive = (
             "horizon", "decision_interval", "microstep", "action_max", "effort_max",
             "switch_rate_max", "delta", "kernel_rho", "kernel_beta", "error_reversion",
-            "filter_rate_step", "incident_thinning_bound", "switch_thinning_bound",
+            "filter_rate_step", "kernel_fit_step", "incident_thinning_bound", "switch_thinning_bound",
             "error_vol_half",
         )  # fmt: skip
         non_negative = (
@@ -164,6 +167,12 @@ class ModelParams:
             _is_multiple(self.decision_interval, self.microstep),
             f"divisors of decision_interval={self.decision_interval}",
             self.microstep,
+        )
+        _check(
+            "kernel_fit_step",
+            _is_multiple(self.horizon, self.kernel_fit_step),
+            f"divisors of horizon={self.horizon}",
+            self.kernel_fit_step,
         )
         _check(
             "horizon",

@@ -124,7 +124,7 @@ def expected_terms(p: ModelParams, regime: int, pts: StatePoints, d: dict, v, v_
 
 def test_pure_human_residual_term_by_term():
     hjb = PureHumanHJB(PARAMS)
-    assert hjb.in_features == 2 + 2 * 6  # only the 6 active filters of each channel
+    assert hjb.in_features == 2 + 2 * 5  # only the 5 active filters of each channel
     pts = random_points(64, hjb.n_filters, 0, with_error=False)
     w = Quadratic(hjb.n_filters, 1, with_error=False)
     res = hjb.residual([w], pts)[HUMAN]
@@ -233,13 +233,13 @@ def test_switching_intensity_matches_brute_force(oracle):
 
 
 def test_bad_inputs_raise(oracle):
-    pts = random_points(4, 6, 0, with_error=False)
+    pts = random_points(4, oracle.n_filters, 0, with_error=False)
     with pytest.raises(ValueError, match="zeta"):
         oracle.inputs(pts)
     with pytest.raises(ValueError, match="active filters"):
         PureHumanHJB(PARAMS).inputs(StatePoints(pts.t, pts.x, torch.zeros(4, 2, 20)))
     with pytest.raises(ValueError, match="2 value"):
-        oracle.residual([lambda s: s[:, 0]], random_points(4, 6, 0, with_error=True))
+        oracle.residual([lambda s: s[:, 0]], random_points(4, oracle.n_filters, 0, with_error=True))
     with pytest.raises(ValueError, match="quadrature"):
         uniform_quadrature(0.1, 0.45, 0)
     with pytest.raises(ValueError, match="high > low"):

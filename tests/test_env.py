@@ -59,13 +59,53 @@ def test_common_random_numbers_across_policies(make_env, monkeypatch):
 
 
 def test_noise_depends_on_path_id_not_on_batch(make_env):
-    """Path id 5 follows the same trajectory alone or inside a larger batch."""
+    """Path ids 5 and 9 follow the same trajectory alone or inside a larger batch.
+
+    The draws are bit-identical (counter-based hashing of the path id); the float arithmetic
+    of a trajectory may differ in the last bit with the batch size (vectorised kernels treat the
+    tail of a row differently on different CPUs), so the path is compared to rounding and the
+    discrete events (incident counts, regimes, the invalid flag) exactly.
+    """
     big = make_env(batch_size=16, initial_regime=AI, seed=3)
     small = make_env(batch_size=2, initial_regime=AI, seed=3, path_ids=torch.tensor([5, 9]))
-    state_big, _ = run_constant(big, 0.5, 0.5, 0.5)
-    state_small, _ = run_constant(small, 0.5, 0.5, 0.5)
-    torch.testing.assert_close(state_small.x, state_big.x[[5, 9]], rtol=0, atol=0)
-    torch.testing.assert_close(state_small.counts, state_big.counts[[5, 9]], rtol=0, atol=0)
+    state_big, out_big = run_constant(big, 0.5, 0.5, 0.5)
+    state_small, out_small = run_constant(small, 0.5, 0.5, 0.5)
+    assert torch.equal(state_small.key, state_big.key[[5, 9]])  # the noise streams themselves
+    torch.testing.assert_close(state_small.x, state_big.x[[5, 9]], rtol=1e-9, atol=1e-12)
+    torch.testing.assert_close(state_small.qv, state_big.qv[[5, 9]], rtol=1e-9, atol=1e-12)
+    assert torch.equal(state_small.counts, state_big.counts[[5, 9]])
+    assert state_small.counts.sum() > 0  # incidents happened: the comparison has teeth
+    for one, two in zip(out_small, out_big):  # same switch times, same incident report
+        assert torch.equal(one.switches, two.switches[[5, 9]])
+        assert torch.equal(one.incident_mask, two.incident_mask[[5, 9]])
+    assert torch.equal(state_small.regime, state_big.regime[[5, 9]])
+    assert torch.equal(state_small.invalid, state_big.invalid[[5, 9]])
+
+
+def test_state_round_trip_continues_bit_for_bit(make_env):
+    """get_state mid-episode, set_state into a fresh env (other seed), continue: the same bits
+    as the uninterrupted env (the same calls on the same machine)."""
+    whole = make_env(batch_size=8, initial_regime="split", seed=4)
+    td = whole.reset()
+    action = constant_action(8, 0.4, 0.6, 1.5)
+    for _ in range(7):
+        td = whole.step(td.set("action", action))["next"]
+    saved = whole.get_state()
+    fresh = make_env(batch_size=8, initial_regime=AI, seed=99)
+    fresh.set_state(saved)
+    assert fresh.seed == 4 and torch.equal(fresh.initial_regime, whole.initial_regime)
+    resumed = td.clone()
+    for _ in range(10):
+        td = whole.step(td.set("action", action))["next"]
+        resumed = fresh.step(resumed.set("action", action))["next"]
+    for name in ("x", "r", "z", "qv", "counts", "regime", "key", "microstep"):
+        assert torch.equal(getattr(whole.state, name), getattr(fresh.state, name)), name
+    assert torch.equal(td["quality"], resumed["quality"])
+    # a reset after the restore starts the same next episode as the original would
+    assert torch.equal(whole.reset().get("quality"), fresh.reset().get("quality"))
+    assert torch.equal(whole.state.key, fresh.state.key)
+    with pytest.raises(ValueError, match="batch_size must match"):
+        make_env(batch_size=4).set_state(saved)
 
 
 def test_same_seed_same_bits_and_new_episode_new_noise(make_env):

@@ -23,6 +23,17 @@ def test_fit_is_non_negative_sparse_and_accurate():
     np.testing.assert_array_equal(fit.active, np.flatnonzero(fit.weights))
 
 
+def test_default_fit_on_the_decision_grid_has_the_five_weights_of_the_spec():
+    """161 points r = 0, 0.05, ..., 8: exactly 5 non-zero weights, at rates 0.25, 1, 1.25, 2, 5."""
+    fit = fit_kernel(ModelParams())
+    assert fit.grid_points == 161
+    np.testing.assert_allclose(fit.rates[fit.active], [0.25, 1.0, 1.25, 2.0, 5.0])
+    fine = fit_kernel(ModelParams(kernel_fit_step=0.002))  # a finer grid: 6 weights, same mass
+    assert fine.grid_points == 4001 and fine.n_nonzero == 6
+    np.testing.assert_allclose((fine.weights / fine.rates).sum(),
+                               (fit.weights / fit.rates).sum(), rtol=1e-3)
+
+
 def test_fit_follows_the_kernel_parameters():
     slow, fast = fit_kernel(ModelParams(kernel_beta=1.2)), fit_kernel(ModelParams(kernel_beta=3.0))
     # a heavier tail puts more weight on the slow filters

@@ -92,9 +92,9 @@ def test_advantages_are_standardised_over_the_whole_rollout_and_targets_frozen(r
     assert metrics["updates"] == 3 * math.ceil(32 * 6 / 64)
 
 
-def test_log_ratio_is_exactly_zero_before_the_first_update_and_entropy_is_the_gaussians(
-    recommender,
-):
+def test_log_ratio_is_zero_before_the_first_update_and_entropy_is_the_gaussians(recommender):
+    """Collection and the loss evaluate the actor on different row counts, which BLAS may round
+    differently (by CPU): the log-ratio is zero to float32 rounding, not bit for bit."""
     torch.manual_seed(1)
     env = make_env(ModelParams(), 64, "split", seed=4, recommender=recommender)
     ppo = make_learner({"learner": "ppo", "minibatch_size": 256}, {}, 46, HIGH)
@@ -104,9 +104,10 @@ def test_log_ratio_is_exactly_zero_before_the_first_update_and_entropy_is_the_ga
     batch = flat[torch.randperm(flat.shape[0])[:256]]
 
     dist = ppo.loss.actor_network.get_dist(batch)  # what ClipPPOLoss recomputes
-    assert torch.equal(dist.log_prob(batch["latent"]), batch["latent_log_prob"])
+    log_ratio = dist.log_prob(batch["latent"]) - batch["latent_log_prob"]
+    assert log_ratio.abs().max().item() < 1e-5
     out = ppo.loss(batch)
-    assert out["max_ratio"].item() == 1.0 and out["kl_approx"].item() == 0.0
+    assert abs(out["max_ratio"].item() - 1.0) < 1e-5 and abs(out["kl_approx"].item()) < 1e-9
     assert out["clip_fraction"].item() == 0.0
 
     expected = (dist.base_dist.scale.log() + GAUSS).sum(-1).mean()

@@ -80,13 +80,14 @@ def test_routing_equals_each_network_on_its_rows_and_shares_nothing():
     assert out.shape == (4, 7, 2)
     for r in (0, 1):
         rows = regime.squeeze(-1) == r
-        torch.testing.assert_close(out[rows], routed.networks[r](x[rows]), rtol=0, atol=0)
+        torch.testing.assert_close(out[rows], routed.networks[r](x[rows]), rtol=1e-6, atol=1e-7)
     ids0 = {id(p) for p in routed.networks[0].parameters()}
     assert ids0.isdisjoint(id(p) for p in routed.networks[1].parameters())
     assert not torch.equal(routed.networks[0][0].weight, routed.networks[1][0].weight)
 
 
 def test_routing_output_does_not_depend_on_how_many_rows_share_a_call():
+    """To rounding: BLAS libraries block a product differently by its row count (and CPU)."""
     torch.manual_seed(2)
     routed = RegimeRouted([orthogonal_mlp(46, 6), orthogonal_mlp(46, 6)])
     x = torch.randn(300, 46)
@@ -94,7 +95,8 @@ def test_routing_output_does_not_depend_on_how_many_rows_share_a_call():
     with torch.no_grad():
         full = routed(x, regime)
         for m in (1, 2, 3, 5, 7, 64, 129):
-            assert torch.equal(routed(x[:m], regime[:m]), full[:m]), m
+            torch.testing.assert_close(routed(x[:m], regime[:m]), full[:m], rtol=1e-5, atol=1e-7)
+        assert torch.equal(routed(x, regime), full)  # the same call repeated: the same bits
 
 
 def test_bad_regime_values_and_shapes_raise():

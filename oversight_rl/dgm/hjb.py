@@ -459,10 +459,10 @@ class PureHumanHJB(BenchmarkHJB):
     Examples:
         >>> from oversight_rl.dgm.network import DGMValue
         >>> hjb = PureHumanHJB(ModelParams())
-        >>> hjb.in_features  # t, x and 2 x 6 active filters
-        14
+        >>> hjb.in_features  # t, x and 2 x 5 active filters
+        12
         >>> w = DGMValue(hjb.params, hjb.in_features, width=8, offset=hjb.offset)
-        >>> points = StatePoints(torch.rand(5) * 8, torch.randn(5), torch.rand(5, 2, 6))
+        >>> points = StatePoints(torch.rand(5) * 8, torch.randn(5), torch.rand(5, 2, 5))
         >>> hjb.residual([w], points)[0].total.shape
         torch.Size([5])
     """
@@ -479,8 +479,8 @@ class OracleHJB(BenchmarkHJB):
 
     Examples:
         >>> hjb = OracleHJB(ModelParams())  # doctest: +SKIP
-        >>> hjb.in_features  # t, x, zeta and 2 x 6 active filters  # doctest: +SKIP
-        15
+        >>> hjb.in_features  # t, x, zeta and 2 x 5 active filters  # doctest: +SKIP
+        13
     """
 
     regimes = (HUMAN, AI)

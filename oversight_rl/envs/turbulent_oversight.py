@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import fields
+from typing import Any
 
 import numpy as np
 import torch
@@ -282,3 +284,44 @@ class TurbulentOversightEnv(EnvBase):
         if self._state is None:
             raise RuntimeError("the environment has not been reset yet")
         return self._state
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything the env needs to continue where it is, as plain tensors (``torch.save``
+        and ``weights_only`` loading work): the simulator state of every path (None before the
+        first reset), the per-path episode counters of the noise streams, the seed, the assigned
+        initial regimes and the path ids. :meth:`set_state` restores it into an env of the same
+        batch size; the restored env then continues bit for bit like the original on the same
+        machine.
+
+        Examples:
+            >>> env = TurbulentOversightEnv(batch_size=4, seed=0)
+            >>> _ = env.reset()
+            >>> other = TurbulentOversightEnv(batch_size=4, seed=5)
+            >>> other.set_state(env.get_state())
+            >>> other.seed
+            0
+        """
+        sim = self._state
+        return {
+            "sim": None if sim is None else {f.name: getattr(sim, f.name) for f in fields(sim)},
+            "next_episode": self._next_episode.clone(),
+            "seed": self.seed,
+            "initial_regime": self.initial_regime.clone(),
+            "path_ids": self.path_ids.clone(),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state` (the env must have the same batch size)."""
+        if tuple(state["path_ids"].shape) != tuple(self.path_ids.shape):
+            raise ValueError(
+                f"the saved env state has {state['path_ids'].shape[0]} paths, this env "
+                f"{self.path_ids.shape[0]} (batch_size must match)"
+            )
+        self.seed = int(state["seed"])
+        self._next_episode = state["next_episode"].to(self.device).clone()
+        self.initial_regime = state["initial_regime"].to(self.device).clone()
+        self.path_ids = state["path_ids"].to(self.device).clone()
+        sim = state["sim"]
+        self._state = None if sim is None else SimState(
+            **{k: v.to(self.device) for k, v in sim.items()}
+        )

@@ -17,14 +17,6 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
-# MKL takes a different (unblocked) code path for matrices of at most a few rows, whose results
-# differ from the blocked path in the last bit. Routing hands a network a varying number of rows,
-# so a small subset is padded to MIN_ROWS rows: each row's output then does not depend on how
-# many rows share the call, which keeps the behaviour log-probabilities stored at collection
-# equal, bit for bit, to the ones the loss recomputes on minibatches.
-MIN_ROWS = 8
-
-
 def orthogonal_mlp(
     in_features: int,
     out_features: int,
@@ -123,13 +115,9 @@ class RegimeRouted(nn.Module):
         out = None
         for r, net in enumerate(self.networks):
             rows = (flat_r == r).nonzero().squeeze(1)
-            m = rows.numel()
-            if m == 0:
+            if rows.numel() == 0:
                 continue  # no sample of this regime: its network is not touched
-            inputs = flat_x.index_select(0, rows)
-            if m < MIN_ROWS:
-                inputs = torch.cat([inputs, inputs.new_zeros(MIN_ROWS - m, inputs.shape[1])])
-            values = net(inputs)[:m]
+            values = net(flat_x.index_select(0, rows))
             if out is None:
                 out = values.new_zeros(flat_x.shape[0], values.shape[-1])
             out = out.index_copy(0, rows, values)

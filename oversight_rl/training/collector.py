@@ -6,12 +6,12 @@ to the next (episodes run across rollout boundaries: 160 decisions per episode, 
 rollout), keeps only the keys the learner needs, times simulation and policy inference
 separately, and can save and restore its whole state (carried tensordict, simulator state,
 episode counters, running returns), so that an interrupted training run resumes exactly where it
-stopped. A TorchRL ``Collector`` hides that state, which is why it is not used here.
+stopped (the env's own :meth:`~oversight_rl.envs.TurbulentOversightEnv.get_state`). A TorchRL
+``Collector`` hides the carried tensordict, which is why it is not used here.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from collections.abc import Sequence
 
@@ -21,42 +21,6 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import TransformedEnv
 
 from oversight_rl.config import STARTS
-from oversight_rl.simulator import SimState
-
-
-def env_state(env: TransformedEnv) -> dict:
-    """Everything a :class:`~oversight_rl.envs.TurbulentOversightEnv` needs to continue.
-
-    The transforms (filter bank, observation) are stateless: their state is in the carried
-    tensordict. The env has no public state accessor, so this reads its ``_state`` and
-    ``_next_episode`` attributes.
-    """
-    base = env.base_env
-    state = base._state
-    return {
-        "sim": None
-        if state is None
-        else {f.name: getattr(state, f.name) for f in dataclasses.fields(state)},
-        "next_episode": base._next_episode.clone(),
-        "seed": base.seed,
-        "initial_regime": base.initial_regime.clone(),
-        "path_ids": base.path_ids.clone(),
-    }
-
-
-def restore_env_state(env: TransformedEnv, state: dict) -> None:
-    """Restore :func:`env_state` (the env must have the same batch size)."""
-    base = env.base_env
-    if tuple(state["path_ids"].shape) != tuple(base.path_ids.shape):
-        raise ValueError(
-            f"checkpointed env has {state['path_ids'].shape[0]} paths, "
-            f"this one {base.path_ids.shape[0]}"
-        )
-    base.seed = int(state["seed"])
-    base._next_episode = state["next_episode"].clone()
-    base.initial_regime = state["initial_regime"].clone()
-    base.path_ids = state["path_ids"].clone()
-    base._state = None if state["sim"] is None else SimState(**state["sim"])
 
 
 class RolloutCollector:
@@ -166,11 +130,11 @@ class RolloutCollector:
         return {
             "carried": None if self._td is None else self._td.to_dict(),
             "returns": self._returns.clone(),
-            "env": env_state(self.env),
+            "env": self.env.base_env.get_state(),
         }
 
     def load_state_dict(self, state: dict) -> None:
-        restore_env_state(self.env, state["env"])
+        self.env.base_env.set_state(state["env"])
         carried = state["carried"]
         self._td = (
             None
