@@ -36,13 +36,13 @@ from collections import defaultdict
 import torch
 from torchrl.envs.utils import step_mdp
 
-from oversight_rl.config import DTYPES
+from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.evaluation import Evaluator, make_env
-from oversight_rl.params import ModelParams
-from oversight_rl.policies import PureAIPolicy
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.simulator import AI
+from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import AI
 
 LAYERS = {
     "a": "(a) Simulator.advance",
@@ -104,9 +104,10 @@ class _Setup:
         self.params, self.recommender, self.n, self.dtype, self.seed = (
             params, recommender, n, dtype, seed,
         )
-        common = {"seed": seed, "dtype": dtype, "recommender": recommender}
-        self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, **common)
-        self.full = make_env(params, n, AI, **common)
+        self.spec = EnvSpec(params, dtype, recommender=recommender)
+        self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, seed=seed,
+                                         dtype=dtype, recommender=recommender)
+        self.full = make_env(self.spec, n, AI, seed=seed)
         self.action = torch.zeros(n, 3, dtype=dtype)
         self.policy = PureAIPolicy()
 
@@ -116,8 +117,8 @@ class _Setup:
         with torch.no_grad():
             if layer == "d":
                 t0 = time.perf_counter()
-                Evaluator(self.params, paths=self.n, seed=self.seed, starts=["ai_start"],
-                          dtype=self.dtype, progress=False).run(self.policy)
+                Evaluator(EnvSpec(self.params, self.dtype), paths=self.n, seed=self.seed,
+                          starts=["ai_start"], progress=False).run(self.policy)
                 return time.perf_counter() - t0
             env = self.raw if layer in "ab" else self.full
             env.set_seed(self.seed)
@@ -141,8 +142,8 @@ class _Setup:
     def warm_up(self, layer: str, decisions: int) -> None:
         if layer == "d":
             with torch.no_grad():
-                Evaluator(self.params, paths=2, seed=self.seed, starts=["ai_start"],
-                          dtype=self.dtype, progress=False).run(self.policy)
+                Evaluator(self.spec, paths=2, seed=self.seed, starts=["ai_start"],
+                          progress=False).run(self.policy)
         else:
             self.run(layer, decisions)
 

@@ -17,7 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
-from oversight_rl import report
+from oversight_rl.analysis import report
+from oversight_rl.run_folder import read_summary
 
 
 def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
@@ -26,7 +27,7 @@ def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
     for folder in folders:
         info_file = folder / "run_info.json"
         info = json.loads(info_file.read_text()) if info_file.exists() else {}
-        summary = json.loads((folder / "summary.json").read_text())
+        summary = read_summary(folder, "compare")
         results[info.get("method", folder.name)] = summary
         benchmarks = folder / "benchmarks.json"
         if benchmarks.exists():

@@ -20,20 +20,31 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from oversight_rl.config import check_eval_config, model_params, register_configs, torch_dtype
-from oversight_rl.evaluation import Evaluator
-from oversight_rl.run_folder import run_metadata, write_json
-from oversight_rl.stats import format_table
+from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
+from oversight_rl.analysis.stats import format_table
+from oversight_rl.checks import check_range, structured
+from oversight_rl.config import register_configs
+from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.run_folder import (
+    InvalidRunError,
+    run_metadata,
+    run_status,
+    status_line,
+    write_json,
+    write_summary,
+)
 
 register_configs()
 
 
 def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     """Evaluate the configured policy and write the run folder; returns the summary."""
-    check_eval_config(cfg.eval)
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
-    params = model_params(cfg.env)
+    settings: EvalConfig = structured(EvalConfig, cfg.eval, "eval")
+    spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
+    threads = cfg.get("threads")
+    if threads is not None:
+        check_range("threads", threads, 1, integer=True)
+        torch.set_num_threads(threads)
     if cfg.get("checkpoint"):
         from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
 
@@ -41,27 +52,28 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     else:
         policy = instantiate(cfg.policy)
     evaluator = Evaluator(
-        params,
-        paths=cfg.eval.paths,
-        seed=cfg.eval.seed,
-        starts=list(cfg.eval.starts),
+        spec,
+        paths=settings.paths,
+        seed=settings.seed,
+        starts=list(settings.starts),
         filters=getattr(policy, "filters", True),
-        dtype=torch_dtype(cfg.env.dtype),
-        device=cfg.env.device,
-        max_reported_incidents=cfg.env.max_reported_incidents,
-        progress=cfg.eval.progress,
+        progress=settings.progress,
     )
     start = time.perf_counter()
     summary = evaluator.summarise(evaluator.run(policy))
     wall = time.perf_counter() - start
+    status = run_status(summary, settings.max_invalid_fraction)
     table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
-    print(f"\n{policy!r}: {cfg.eval.paths} common-noise paths per start, seed {cfg.eval.seed}\n")
+    print(f"\n{policy!r}: {settings.paths} common-noise paths per start, seed {settings.seed}\n")
     print(format_table({s: v for s, v in summary.items()}))
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_json(run_dir / "summary.json", summary)
-    (run_dir / "table.md").write_text(table + "\n")
-    write_json(run_dir / "run_info.json", run_metadata(cfg.eval.seed, wall_time_s=wall))
+    write_summary(run_dir, summary, status)
+    (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
+    write_json(run_dir / "run_info.json",
+               run_metadata(settings.seed, wall_time_s=wall, status=status))
     print(f"\nwrote {run_dir / 'summary.json'} ({wall:.1f} s)")
+    if not status["valid"]:
+        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
     return summary
 
 

@@ -27,6 +27,60 @@ def _plain(value):
     return value
 
 
+class InvalidRunError(RuntimeError):
+    """A run whose results rest on too few valid paths (its files are written all the same)."""
+
+
+def run_status(summary: dict[str, dict], max_invalid_fraction: float) -> dict:
+    """Whether a run's results can be trusted: valid when its invalid paths (broken simulator
+    bounds), over all starts, are at most ``max_invalid_fraction`` of its paths."""
+    invalid = sum(int(s["invalid_paths"]) for s in summary.values())
+    paths = sum(int(s["n_paths"]) + int(s["invalid_paths"]) for s in summary.values())
+    fraction = invalid / paths
+    return {
+        "valid": fraction <= max_invalid_fraction,
+        "invalid_paths": invalid,
+        "paths": paths,
+        "invalid_fraction": fraction,
+        "max_invalid_fraction": max_invalid_fraction,
+    }
+
+
+def status_line(status: dict) -> str:
+    """One line for tables and messages."""
+    if status["valid"]:
+        return f"valid run: {status['invalid_paths']} of {status['paths']} paths invalid"
+    return (
+        f"INVALID RUN: {status['invalid_paths']} of {status['paths']} paths "
+        f"({100 * status['invalid_fraction']:.2f}%) broke a simulator bound, more than the "
+        f"allowed eval.max_invalid_fraction={status['max_invalid_fraction']}; the statistics "
+        "rest on the surviving paths only and are not results"
+    )
+
+
+def write_summary(run_dir: Path, summary: dict[str, dict], status: dict) -> None:
+    """``summary.json``: the run's status at the top, then the statistics of each start."""
+    write_json(Path(run_dir) / "summary.json", {"status": status, **summary})
+
+
+def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = False) -> dict:
+    """The per-start statistics of a run folder's ``summary.json``.
+
+    Raises:
+        ValueError: if there is none, or the run is marked invalid (unless ``allow_invalid``).
+    """
+    path = Path(folder) / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{what}: {folder} has no summary.json (not a finished run folder)")
+    data = json.loads(path.read_text())
+    status = data.pop("status", None)
+    if status is None:
+        raise ValueError(f"{what}: {path} has no run status (written by an older version)")
+    if not status["valid"] and not allow_invalid:
+        raise ValueError(f"{what}: {folder} is an invalid run ({status_line(status)})")
+    return data
+
+
 def write_json(path: Path, data) -> None:
     path.write_text(json.dumps(_plain(data), indent=2, allow_nan=False) + "\n")
 

@@ -28,9 +28,12 @@ from pathlib import Path
 import hydra
 import torch
 from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from oversight_rl.config import STARTS, check_eval_config, model_params, torch_dtype
+from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
+from oversight_rl.analysis.stats import format_table
+from oversight_rl.checks import structured
+from oversight_rl.config import register_configs
 from oversight_rl.dgm.checkpoint import (
     CHECKPOINT_NAME,
     NetworkSpec,
@@ -38,18 +41,24 @@ from oversight_rl.dgm.checkpoint import (
     build_values,
     save_networks,
 )
-from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
-from oversight_rl.dgm.config import BENCHMARKS, register_solve_configs
+from oversight_rl.dgm.collocation import CollocationSampler
+from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
-from oversight_rl.dgm.policy import GreedyHJBPolicy
 from oversight_rl.dgm.results import LABELS
-from oversight_rl.dgm.train import TrainConfig, residual_audit, train
-from oversight_rl.evaluation import Evaluator
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.run_folder import run_metadata, write_json
-from oversight_rl.stats import format_table
+from oversight_rl.dgm.train import residual_audit, train
+from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
+from oversight_rl.physics.regimes import STARTS
+from oversight_rl.run_folder import (
+    InvalidRunError,
+    run_metadata,
+    run_status,
+    status_line,
+    write_json,
+    write_summary,
+)
 
-register_solve_configs()
+register_configs()
 
 
 def network_values(hjb: BenchmarkHJB, values, starts) -> dict[str, float]:
@@ -82,43 +91,26 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
         writer.writerows(rows)
 
 
-def _train_config(cfg: DictConfig) -> TrainConfig:
-    names = TrainConfig.__dataclass_fields__
-    return TrainConfig(**{k: v for k, v in OmegaConf.to_container(cfg).items() if k in names})
-
-
 def solve(cfg: DictConfig, run_dir: Path) -> dict:
     """Solve the configured benchmark, evaluate it and write the run folder.
 
     Returns:
         The content of ``benchmark.json``.
     """
-    check_eval_config(cfg.eval)
-    bench, scfg = cfg.benchmark, cfg.solve
-    if bench.name not in BENCHMARKS:
-        raise ValueError(f"benchmark.name={bench.name!r} is unknown; allowed: {list(BENCHMARKS)}")
-    if scfg.dev_seed == cfg.eval.seed:
-        raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed: checkpoint selection "
-                         "must not see the evaluation paths")
-    if scfg.audit_seed == scfg.seed:
-        raise ValueError(f"solve.audit_seed={scfg.audit_seed} equals solve.seed: the audit batch "
-                         "must be held out")
-    if scfg.dev_paths < 2:
-        raise ValueError(f"solve.dev_paths={scfg.dev_paths} is out of range; allowed: >= 2")
-    if scfg.audit_points < 1:
-        raise ValueError(f"solve.audit_points={scfg.audit_points} is out of range; allowed: >= 1")
+    eval_settings = structured(EvalConfig, cfg.eval, "eval")
+    bench = structured(BenchmarkConfig, cfg.benchmark, "benchmark")
+    scfg = train_cfg = structured(SolveConfig, cfg.solve, "solve")
+    env_spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
+    if scfg.dev_seed == eval_settings.seed:
+        raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed; allowed: any other "
+                         "integer (checkpoint selection must not see the evaluation paths)")
     if scfg.threads is not None:
-        if scfg.threads < 1:
-            raise ValueError(f"solve.threads={scfg.threads} is out of range; allowed: >= 1 or null")
-        torch.set_num_threads(int(scfg.threads))
-    train_cfg = _train_config(scfg)
+        torch.set_num_threads(scfg.threads)
     dtype = torch_dtype(scfg.dtype)
-    sim_dtype = torch_dtype(cfg.env.dtype)
-    params = model_params(cfg.env)
-    collocation = CollocationConfig(**OmegaConf.to_container(bench.collocation))
+    params, recommender = env_spec.params, env_spec.recommender
+    collocation = bench.collocation
     wall_start = time.perf_counter()
 
-    recommender = NominalRecommender(params)
     hjb = build_hjb(bench.name, params, recommender, train_cfg.quadrature)
     starts = [s for s in cfg.eval.starts if s in hjb.starts]
     if not starts:
@@ -132,9 +124,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     policy = GreedyHJBPolicy(hjb, values, int(bench.deploy_quadrature), name=LABELS[bench.name])
 
     def evaluator(paths: int, seed: int) -> Evaluator:
-        return Evaluator(params, paths=paths, seed=seed, starts=starts, dtype=sim_dtype,
-                         device=cfg.env.device, recommender=recommender,
-                         max_reported_incidents=cfg.env.max_reported_incidents, progress=False)
+        return Evaluator(env_spec, paths=paths, seed=seed, starts=starts, progress=False)
 
     dev = evaluator(int(scfg.dev_paths), int(scfg.dev_seed))
     result = train(hjb, values, sampler, train_cfg, lambda: _valid_means(dev.run(policy)))
@@ -175,19 +165,21 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     _write_csv(run_dir / "training_curve.csv", result.curve)
     _write_csv(run_dir / "dev.csv", result.dev)
     write_json(run_dir / "residual_audit.json", audit)
-    write_json(run_dir / "summary.json", summary)
+    status = run_status(summary, eval_settings.max_invalid_fraction)
+    write_summary(run_dir, summary, status)
     label = LABELS[bench.name]
-    (run_dir / "table.md").write_text(
-        format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True) + "\n"
-    )
+    table = format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True)
+    (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
     # "method" labels the run in the training report's comparison (train report.compare=[...])
     info = run_metadata(int(cfg.eval.seed), wall_time_s=wall, train_seed=train_cfg.seed,
-                        method=label, benchmark=bench.name)
+                        method=label, benchmark=bench.name, status=status)
     report["command"] = info["command"]
     write_json(run_dir / "benchmark.json", report)
     write_json(run_dir / "run_info.json", info)
     _print_report(report)
     print(f"\nwrote {run_dir} ({wall:.1f} s)")
+    if not status["valid"]:
+        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
     return report
 
 

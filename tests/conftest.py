@@ -10,8 +10,8 @@ import torch
 os.environ.setdefault("WANDB_MODE", "offline")
 
 from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
 
 
 @pytest.fixture(scope="session")

@@ -7,7 +7,7 @@ import math
 import torch
 
 from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.simulator import IntervalOutcome, SimState
+from oversight_rl.physics.simulator import IntervalOutcome, SimState
 
 Z_TEST = 4.0  # tolerance in Monte Carlo standard errors (two-sided p ~ 6e-5 per check)
 

@@ -14,9 +14,9 @@ from oversight_rl.dgm.hjb import (
     StatePoints,
     uniform_quadrature,
 )
-from oversight_rl.kernel import fit_kernel
-from oversight_rl.params import ModelParams
-from oversight_rl.simulator import AI, HUMAN
+from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI, HUMAN
 
 F64 = torch.float64
 # sensitivity multipliers away from 1 so that a missing multiplier changes the numbers

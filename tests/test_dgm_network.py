@@ -14,7 +14,7 @@ from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
 from oversight_rl.dgm.hjb import PureHumanHJB
 from oversight_rl.dgm.network import DGMNet, DGMValue
 from oversight_rl.dgm.train import TrainConfig, lr_factor, train
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 F64 = torch.float64
 

@@ -8,16 +8,17 @@ import dataclasses
 import pytest
 import torch
 
+from oversight_rl.analysis.baselines import ConstantPolicy, PureAIPolicy
+from oversight_rl.analysis.evaluator import Evaluator, paired_contrast
 from oversight_rl.dgm.checkpoint import NetworkSpec, build_hjb, build_values
 from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import PureHumanHJB, StatePoints
-from oversight_rl.dgm.policy import GreedyHJBPolicy
 from oversight_rl.dgm.train import TrainConfig, train
-from oversight_rl.evaluation import Evaluator, make_env, paired_contrast
-from oversight_rl.params import ModelParams
-from oversight_rl.policies import ConstantPolicy, PureAIPolicy
-from oversight_rl.recommender import solve_hjb
-from oversight_rl.simulator import AI, HUMAN
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import solve_hjb
+from oversight_rl.physics.regimes import AI, HUMAN
 
 HUMAN_COLLOCATION = CollocationConfig(project_drift=2.5, project_spread=0.6)
 
@@ -81,7 +82,7 @@ def test_without_excitation_dgm_matches_the_finite_difference_solution():
 
 @pytest.fixture(scope="module")
 def evaluator(recommender):
-    return Evaluator(ModelParams(), paths=256, seed=11, recommender=recommender, progress=False)
+    return Evaluator(EnvSpec(recommender=recommender), paths=256, seed=11, progress=False)
 
 
 def test_deployed_pure_human_beats_constant_human_policies(evaluator):
@@ -121,7 +122,7 @@ def test_policy_reads_the_state_it_is_entitled_to(recommender, benchmark):
         for v in values:
             v.net.output_layer.weight.normal_(0, 0.5)
     policy = GreedyHJBPolicy(hjb, values)
-    env = make_env(p, 64, "split", recommender=recommender)
+    env = make_env(EnvSpec(p, recommender=recommender), 64, "split")
     td = env.reset()
     for _ in range(30):  # move away from the empty initial state
         td = env.step(td.set("action", torch.tensor([0.4, 0.5, 1.0]).expand(64, 3)))
@@ -140,7 +141,9 @@ def test_policy_reads_the_state_it_is_entitled_to(recommender, benchmark):
     if hjb.switching:
         ai = hjb.greedy_controls(AI, locs[AI].detach())
         expected = torch.where(state.regime == AI, ai.switch, human.switch)
-        torch.testing.assert_close(action[:, 2], expected, rtol=1e-4, atol=1e-5)
+        # nu* = (V_{1-i} - V_i - chi) / kappa: a difference of float32 values of size ~100
+        # (ulp 7.6e-6) divided by kappa = 0.3, hence the wider absolute tolerance
+        torch.testing.assert_close(action[:, 2], expected, rtol=1e-4, atol=1e-4)
     else:
         assert bool((action[:, 2] == 0).all())
     shifted = td.clone()

@@ -11,8 +11,9 @@ import torch
 from hydra import compose, initialize_config_module
 
 from oversight_rl.dgm.checkpoint import load_policy, load_solved
+from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.evaluate import evaluate
-from oversight_rl.evaluation import make_env
+from oversight_rl.run_folder import read_summary
 from oversight_rl.solve import solve
 
 SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "conditional_effort",
@@ -53,7 +54,7 @@ def test_smoke_solve_writes_the_run_folder(tmp_path, benchmark):
     assert {"network.pt", "training_curve.csv", "dev.csv", "residual_audit.json", "summary.json",
             "benchmark.json", "table.md", "run_info.json"} <= files
     starts = {"pure_human": ["human_start"], "oracle": ["ai_start", "human_start"]}[benchmark]
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = read_summary(tmp_path)
     assert sorted(summary) == starts
     for s in starts:
         assert set(summary[s]) == SCHEMA and summary[s]["n_paths"] + summary[s]["invalid_paths"] == 32
@@ -80,7 +81,7 @@ def test_smoke_solve_writes_the_run_folder(tmp_path, benchmark):
     hjb, _values, spec, data = load_solved(tmp_path)
     assert spec.benchmark == benchmark and data["selected_update"] == report["selected_update"]
     policy = load_policy(tmp_path)
-    env = make_env(hjb.params, 8, "split")
+    env = make_env(EnvSpec(hjb.params), 8, "split")
     td = env.reset()
     with torch.no_grad():
         a1 = policy(td.clone())["action"]

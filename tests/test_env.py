@@ -8,8 +8,9 @@ from helpers import constant_action, run_constant
 from torchrl.envs.utils import check_env_specs
 
 from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.params import ModelParams
-from oversight_rl.simulator import AI, HUMAN, Simulator
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI, HUMAN
+from oversight_rl.physics.simulator import Simulator
 
 
 def test_check_env_specs(make_env):

@@ -11,11 +11,12 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
+from oversight_rl.analysis.baselines import ConstantPolicy, PureAIPolicy
+from oversight_rl.analysis.evaluator import Evaluator, paired_contrast
 from oversight_rl.compare import main as compare
+from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluate import evaluate
-from oversight_rl.evaluation import Evaluator, paired_contrast
-from oversight_rl.params import ModelParams
-from oversight_rl.policies import ConstantPolicy, PureAIPolicy
+from oversight_rl.physics.params import ModelParams
 
 SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "conditional_effort",
           "switches", "incidents", "burst_pct", "reward_components", "invalid_paths", "n_paths"}
@@ -23,7 +24,7 @@ SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "cond
 
 @pytest.fixture
 def evaluator(recommender):
-    return Evaluator(ModelParams(), paths=128, seed=5, recommender=recommender, progress=False)
+    return Evaluator(EnvSpec(recommender=recommender), paths=128, seed=5, progress=False)
 
 
 def test_records_objective_equals_rewards_and_components(evaluator):
@@ -60,8 +61,8 @@ def test_common_noise_makes_policies_paired(evaluator):
 
 
 def test_invalid_paths_are_excluded_counted_and_warned(recommender):
-    evaluator = Evaluator(ModelParams(candidate_capacity=3), paths=256, seed=1,
-                          recommender=recommender, progress=False)
+    evaluator = Evaluator(EnvSpec(ModelParams(candidate_capacity=3), recommender=recommender),
+                          paths=256, seed=1, progress=False)
     records = evaluator.run(PureAIPolicy())
     invalid = int(records["ai_start"]["invalid"].sum())
     assert 0 < invalid < 256

@@ -16,8 +16,8 @@ from oversight_rl.envs.gym import (
     TurbulentOversightVectorEnv,
     register_envs,
 )
-from oversight_rl.params import REWARD_COMPONENTS, ModelParams
-from oversight_rl.recommender import NominalRecommender
+from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
 
 SMALL = ModelParams(horizon=0.5)  # 10 decisions
 # high baseline intensities: several incidents per path and episode, so the filters, counts and

@@ -7,8 +7,8 @@ import sys
 
 import numpy as np
 
-from oversight_rl.kernel import fit_kernel, power_law_kernel
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.kernel import fit_kernel, power_law_kernel
+from oversight_rl.physics.params import ModelParams
 
 
 def test_fit_is_non_negative_sparse_and_accurate():
@@ -41,6 +41,6 @@ def test_fit_follows_the_kernel_parameters():
 
 
 def test_command_prints_the_fit():
-    out = subprocess.run([sys.executable, "-m", "oversight_rl.kernel"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "oversight_rl.physics.kernel"], capture_output=True,
                          text=True, check=True, timeout=120).stdout
     assert "weights non-zero" in out and "residual RMS" in out and len(out.splitlines()) == 22

@@ -13,9 +13,9 @@ import pytest
 import torch
 from helpers import Z_TEST, assert_mean_close, run_constant
 
-from oversight_rl.kernel import fit_kernel
-from oversight_rl.params import ModelParams
-from oversight_rl.simulator import HUMAN
+from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import HUMAN
 
 N = 4096
 QUIET = {"baseline_state": 0.0, "baseline_action": 0.0}  # no incidents at all

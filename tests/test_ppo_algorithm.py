@@ -11,9 +11,8 @@ from tensordict import TensorDict
 
 from oversight_rl.algorithms import make_learner
 from oversight_rl.algorithms.ppo import PPO, PPOConfig, lr_factor
-from oversight_rl.evaluation import make_env
-from oversight_rl.models.policy import ModelConfig
-from oversight_rl.params import ModelParams
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.training.collector import RolloutCollector
 
 HIGH = (1.0, 1.0, 4.0)
@@ -77,7 +76,7 @@ def test_gae_bootstraps_with_the_next_regimes_critic_and_masks_terminals():
 
 def test_advantages_are_standardised_over_the_whole_rollout_and_targets_frozen(recommender):
     torch.manual_seed(0)
-    env = make_env(ModelParams(), 32, "split", seed=3, recommender=recommender)
+    env = make_env(EnvSpec(recommender=recommender), 32, "split", seed=3)
     ppo = make_learner({"learner": "ppo", "minibatch_size": 64, "epochs": 3}, {}, 46, HIGH)
     data, _ = RolloutCollector(env, ppo.collection_policy, 6, ppo.rollout_keys).rollout()
     est = ppo.estimate(data.clone())
@@ -96,7 +95,7 @@ def test_log_ratio_is_zero_before_the_first_update_and_entropy_is_the_gaussians(
     """Collection and the loss evaluate the actor on different row counts, which BLAS may round
     differently (by CPU): the log-ratio is zero to float32 rounding, not bit for bit."""
     torch.manual_seed(1)
-    env = make_env(ModelParams(), 64, "split", seed=4, recommender=recommender)
+    env = make_env(EnvSpec(recommender=recommender), 64, "split", seed=4)
     ppo = make_learner({"learner": "ppo", "minibatch_size": 256}, {}, 46, HIGH)
     collector = RolloutCollector(env, ppo.collection_policy, 8, ppo.rollout_keys)
     data = ppo.estimate(collector.rollout()[0])
@@ -156,7 +155,7 @@ def test_learning_rate_schedule_and_its_application():
 
 def _train_two_rollouts(seed: int, recommender) -> list[torch.Tensor]:
     torch.manual_seed(seed)
-    env = make_env(ModelParams(), 16, "split", seed=seed + 10, recommender=recommender)
+    env = make_env(EnvSpec(recommender=recommender), 16, "split", seed=seed + 10)
     ppo = make_learner({"learner": "ppo", "minibatch_size": 32, "epochs": 2}, {}, 46, HIGH)
     collector = RolloutCollector(env, ppo.collection_policy, 4, ppo.rollout_keys)
     for k in range(2):
@@ -177,7 +176,7 @@ def test_same_seed_gives_the_same_parameters_after_two_rollouts(recommender):
     [
         ("actor_lr", -1.0, r"algo.actor_lr=-1.0 is out of range; allowed: \(0.0, inf\)"),
         ("clip_epsilon", 1.5, r"algo.clip_epsilon"),
-        ("epochs", 0, r"algo.epochs=0 is out of range; allowed: integers >= 1"),
+        ("epochs", 0, r"algo.epochs=0 is out of range; allowed: integers in \[1, inf\)"),
         ("lr_decay_end", 10, r"algo.lr_decay_end"),
     ],
 )

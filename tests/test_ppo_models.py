@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torch import distributions as D
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from oversight_rl.models.policy import (
+from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
     ModelConfig,
     controls_log_prob,

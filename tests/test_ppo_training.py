@@ -12,14 +12,17 @@ import torch
 from hydra import compose, initialize_config_module
 from hydra.errors import MissingConfigException
 
+from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.config import register_configs
+from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluate import evaluate
-from oversight_rl.evaluation import Evaluator
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.run_folder import read_summary
 from oversight_rl.train import train
 from oversight_rl.training.checkpoint import load_checkpoint, load_policy
-from oversight_rl.training.config import check_train_config, register_train_configs
+from oversight_rl.training.config import check_train_config
 
-register_train_configs()
+register_configs()
 
 # tinier than experiment=smoke: 4 rollouts of 16 paths x 4 decisions, dev evaluations after
 # rollouts 2 and 4 on 8 paths per start, a final evaluation on 16 paths per start
@@ -126,7 +129,7 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
     ]
     done = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
-    summary = json.loads((run / "summary.json").read_text())
+    summary = read_summary(run)  # a valid run (else read_summary raises)
     assert set(summary) == {"ai_start", "human_start"}
     assert summary["ai_start"]["n_paths"] + summary["ai_start"]["invalid_paths"] == 64
     info = json.loads((run / "run_info.json").read_text())
@@ -168,11 +171,10 @@ def test_smoke_training_of_ppo_and_reevaluation_of_its_checkpoint(tmp_path, reco
     cfg = load_checkpoint(run / "checkpoints" / "best.pt")["config"]
     assert cfg["algo"]["name"] == "ppo"
     records = Evaluator(
-        ModelParams(),
+        EnvSpec(ModelParams(), recommender=recommender),
         paths=24,
         seed=cfg["eval"]["seed"],
         filters=policy.filters,
-        recommender=recommender,
         progress=False,
     ).run(policy)
     for start, stats in summary.items():

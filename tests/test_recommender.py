@@ -9,8 +9,8 @@ import pytest
 import torch
 from scipy.integrate import quad
 
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import (
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import (
     AI_ACTION_COST,
     NominalRecommender,
     _action_terms,

@@ -9,8 +9,8 @@ from tensordict import TensorDict
 from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from oversight_rl.params import ModelParams
-from oversight_rl.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.physics.params import ModelParams
 
 RATES = torch.tensor(ModelParams().filter_rates)
 

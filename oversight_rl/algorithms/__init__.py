@@ -4,15 +4,16 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from oversight_rl.algorithms.base import Learner, dataclass_from
+from oversight_rl.algorithms.base import Learner
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
-from oversight_rl.models.policy import ModelConfig
+from oversight_rl.checks import structured
+from oversight_rl.models.actor_critic import ModelConfig
 
 LEARNERS = {"ppo": (PPOConfig, PPO)}  # algo.learner -> (config schema, learner class)
 
 
 def make_learner(
-    algo: Mapping, model: Mapping, observation_dim: int, control_high: Sequence[float]
+    algo: Mapping | object, model: Mapping | object, observation_dim: int, control_high: Sequence[float]
 ) -> Learner:
     """The learner that ``algo.learner`` names, built from plain or Hydra configs.
 
@@ -21,13 +22,13 @@ def make_learner(
         >>> learner.filters
         False
     """
-    name = algo.get("learner", "ppo")
+    name = algo.get("learner", "ppo") if isinstance(algo, Mapping) else algo.learner
     if name not in LEARNERS:
         raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
     schema, cls = LEARNERS[name]
     return cls(
-        dataclass_from(schema, algo, "algo"),
-        dataclass_from(ModelConfig, model, "model"),
+        structured(schema, algo, "algo"),
+        structured(ModelConfig, model, "model"),
         observation_dim,
         control_high,
     )

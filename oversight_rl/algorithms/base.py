@@ -1,4 +1,4 @@
-"""What the shared training loop needs from a learner, and config helpers.
+"""What the shared training loop needs from a learner.
 
 The loop (:mod:`oversight_rl.training.loop`) collects rollouts with the learner's
 ``collection_policy``, hands each rollout to ``update`` and evaluates ``deploy_policy()``; a
@@ -9,17 +9,12 @@ same protocol.
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
-from typing import Any, Protocol, TypeVar
+from typing import Any, Protocol
 
-from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from oversight_rl.models.policy import DeterministicPolicy
-
-T = TypeVar("T")
+from oversight_rl.models.actor_critic import DeterministicPolicy
 
 
 class Learner(Protocol):
@@ -51,52 +46,3 @@ class Learner(Protocol):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()``."""
-
-
-def dataclass_from(cls: type[T], cfg: Mapping | DictConfig | T | None, prefix: str) -> T:
-    """A ``cls`` instance from a mapping (a Hydra node or a plain dict), validating the keys.
-
-    Raises:
-        ValueError: naming ``prefix.<field>`` for keys that ``cls`` does not have.
-
-    Examples:
-        >>> from oversight_rl.models.policy import ModelConfig
-        >>> dataclass_from(ModelConfig, {"hidden": [64]}, "model").hidden
-        [64]
-    """
-    if cfg is None:
-        return cls()
-    if isinstance(cfg, cls):
-        return cfg
-    if isinstance(cfg, DictConfig):
-        cfg = OmegaConf.to_container(cfg, resolve=True)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(cfg) - names)
-    if unknown:
-        raise ValueError(
-            f"{prefix} has unknown fields {[f'{prefix}.{k}' for k in unknown]}; "
-            f"allowed: {sorted(names)}"
-        )
-    return cls(**dict(cfg))
-
-
-def check_range(name: str, value, low=None, high=None, low_open=False, high_open=False) -> None:
-    """Raise ``ValueError("name=value is out of range; allowed: [low, high)")`` if needed.
-
-    Examples:
-        >>> check_range("algo.actor_lr", -1.0, 0.0, low_open=True)
-        Traceback (most recent call last):
-        ...
-        ValueError: algo.actor_lr=-1.0 is out of range; allowed: (0.0, inf)
-    """
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-    if ok and low is not None:
-        ok = value > low if low_open else value >= low
-    if ok and high is not None:
-        ok = value < high if high_open else value <= high
-    if not ok:
-        left = "(" if low_open or low is None else "["
-        right = ")" if high_open or high is None else "]"
-        lo = "-inf" if low is None else low
-        hi = "inf" if high is None else high
-        raise ValueError(f"{name}={value!r} is out of range; allowed: {left}{lo}, {hi}{right}")

@@ -28,8 +28,13 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from oversight_rl.algorithms.base import check_range
-from oversight_rl.models.policy import DeterministicPolicy, ModelConfig, make_actor, make_critic
+from oversight_rl.checks import check_range
+from oversight_rl.models.actor_critic import (
+    DeterministicPolicy,
+    ModelConfig,
+    make_actor,
+    make_critic,
+)
 
 TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
 LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
@@ -78,15 +83,13 @@ class PPOConfig:
     lr_decay_end: int = 11_796_480
     lr_final_factor: float = 0.1
 
+    def __post_init__(self) -> None:
+        check_ppo_config(self)
 
-def check_ppo_config(cfg: PPOConfig, rollout_size: int | None = None) -> None:
-    """Validate a PPO config; ``ValueError`` names the field and its allowed range.
 
-    Args:
-        cfg: the config.
-        rollout_size: transitions per rollout (``envs x decisions``); the minibatch may not
-            exceed it.
-    """
+def check_ppo_config(cfg: PPOConfig) -> None:
+    """Validate a PPO config; ``ValueError`` names the field and its allowed range (the
+    minibatch against the rollout size is checked with the collector's settings)."""
     check_range("algo.clip_epsilon", cfg.clip_epsilon, 0.0, 1.0, low_open=True, high_open=True)
     check_range("algo.entropy_coeff", cfg.entropy_coeff, 0.0)
     check_range("algo.critic_coeff", cfg.critic_coeff, 0.0, low_open=True)
@@ -96,15 +99,7 @@ def check_ppo_config(cfg: PPOConfig, rollout_size: int | None = None) -> None:
     for name in ("actor_lr", "critic_lr", "actor_max_grad_norm", "critic_max_grad_norm"):
         check_range(f"algo.{name}", getattr(cfg, name), 0.0, low_open=True)
     for name in ("epochs", "minibatch_size"):
-        value = getattr(cfg, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"algo.{name}={value!r} is out of range; allowed: integers >= 1")
-    if rollout_size is not None and cfg.minibatch_size > rollout_size:
-        raise ValueError(
-            f"algo.minibatch_size={cfg.minibatch_size} is out of range; "
-            f"allowed: [1, {rollout_size}] "
-            f"(the rollout size collector.envs x collector.decisions_per_rollout)"
-        )
+        check_range(f"algo.{name}", getattr(cfg, name), 1, integer=True)
     check_range("algo.lr_decay_start", cfg.lr_decay_start, 0)
     check_range("algo.lr_decay_end", cfg.lr_decay_end, cfg.lr_decay_start, low_open=True)
     check_range("algo.lr_final_factor", cfg.lr_final_factor, 0.0, 1.0, low_open=True)
@@ -163,7 +158,6 @@ class PPO:
         observation_dim: int,
         control_high: Sequence[float],
     ) -> None:
-        check_ppo_config(config)
         self.config, self.filters = config, bool(config.filters)
         self.actor, self.collection_policy = make_actor(model, observation_dim, control_high)
         self.critic = make_critic(model, observation_dim)

@@ -5,7 +5,7 @@
   quadrature;
 * :mod:`~oversight_rl.dgm.collocation`: collocation distributions and the time curriculum;
 * :mod:`~oversight_rl.dgm.train`: the training loop, development checkpoints, residual audit;
-* :mod:`~oversight_rl.dgm.policy`: the deployed greedy policy for the evaluator;
+* :mod:`~oversight_rl.dgm.greedy`: the deployed greedy policy for the evaluator;
 * :mod:`~oversight_rl.dgm.checkpoint`, :mod:`~oversight_rl.dgm.results`: saved networks and
   solved-benchmark summaries; :mod:`~oversight_rl.dgm.config`: the Hydra schemas of
   ``python -m oversight_rl.solve``.
@@ -13,9 +13,9 @@
 
 from oversight_rl.dgm.checkpoint import load_policy, load_solved
 from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import OracleHJB, PureHumanHJB, StatePoints
 from oversight_rl.dgm.network import DGMNet, DGMValue
-from oversight_rl.dgm.policy import GreedyHJBPolicy
 from oversight_rl.dgm.train import TrainConfig, residual_audit, train
 
 __all__ = [

@@ -7,14 +7,16 @@ from pathlib import Path
 
 import torch
 
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, OracleHJB, PureHumanHJB
 from oversight_rl.dgm.network import DGMValue
-from oversight_rl.dgm.policy import GreedyHJBPolicy
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.sealed import load_sealed, save_sealed
 
 CHECKPOINT_NAME = "network.pt"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: sealed with a digest (oversight_rl.sealed)
+KIND = "solved DGM network"
 
 
 @dataclass
@@ -51,8 +53,9 @@ def build_values(hjb: BenchmarkHJB, spec: NetworkSpec, dtype=torch.float32) -> t
 
 def save_networks(path: Path, values: torch.nn.ModuleList, spec: NetworkSpec,
                   params: ModelParams, **extra) -> None:
-    torch.save({"version": CHECKPOINT_VERSION, "spec": asdict(spec), "params": params.to_dict(),
-                "state_dict": values.state_dict(), **extra}, path)
+    save_sealed(path, KIND, {"version": CHECKPOINT_VERSION, "spec": asdict(spec),
+                             "params": params.to_dict(), "state_dict": dict(values.state_dict()),
+                             **extra})
 
 
 def load_solved(path: str | Path) -> tuple[BenchmarkHJB, torch.nn.ModuleList, NetworkSpec, dict]:
@@ -63,7 +66,7 @@ def load_solved(path: str | Path) -> tuple[BenchmarkHJB, torch.nn.ModuleList, Ne
         path = path / CHECKPOINT_NAME
     if not path.is_file():
         raise FileNotFoundError(f"no solved network at {path}")
-    data = torch.load(path, map_location="cpu", weights_only=False)
+    data = load_sealed(path, KIND)
     if data.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path} has checkpoint version {data.get('version')}, "
                          f"expected {CHECKPOINT_VERSION}")

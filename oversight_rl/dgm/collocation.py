@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import torch
 
 from oversight_rl.dgm.hjb import StatePoints
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 
 @dataclass

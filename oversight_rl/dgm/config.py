@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hydra.core.config_store import ConfigStore
-
-from oversight_rl.config import register_configs
+from oversight_rl.checks import check_range
 from oversight_rl.dgm.collocation import CollocationConfig
 from oversight_rl.dgm.train import TrainConfig
+from oversight_rl.envs.factory import torch_dtype
 
 BENCHMARKS = ("pure_human", "oracle")
 
@@ -31,6 +30,14 @@ class BenchmarkConfig:
     offset: float = -12.0
     deploy_quadrature: int = 3
     collocation: CollocationConfig = field(default_factory=CollocationConfig)
+
+    def __post_init__(self) -> None:
+        if self.name not in BENCHMARKS:
+            raise ValueError(
+                f"benchmark.name={self.name!r} is unknown; allowed: {list(BENCHMARKS)}"
+            )
+        for name in ("width", "depth", "deploy_quadrature"):
+            check_range(f"benchmark.{name}", getattr(self, name), 1, integer=True)
 
 
 @dataclass
@@ -52,10 +59,17 @@ class SolveConfig(TrainConfig):
     dtype: str = "float32"
     threads: int | None = 1
 
-
-def register_solve_configs() -> None:
-    """Register ``env``/``eval`` (shared) and the ``benchmark``/``solve`` schemas."""
-    register_configs()
-    cs = ConfigStore.instance()
-    cs.store(group="benchmark", name="schema", node=BenchmarkConfig)
-    cs.store(group="solve", name="default", node=SolveConfig)
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("solve.dev_paths", self.dev_paths, 2, integer=True)
+        check_range("solve.dev_seed", self.dev_seed, 0, integer=True)
+        check_range("solve.audit_points", self.audit_points, 1, integer=True)
+        check_range("solve.audit_quadrature", self.audit_quadrature, 1, integer=True)
+        torch_dtype(self.dtype, "solve.dtype")
+        if self.threads is not None:
+            check_range("solve.threads", self.threads, 1, integer=True)
+        if self.audit_seed == self.seed:
+            raise ValueError(
+                f"solve.audit_seed={self.audit_seed} equals solve.seed; allowed: any other "
+                "integer (the audit batch must be held out)"
+            )

@@ -54,10 +54,10 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import torch
 
-from oversight_rl.kernel import fit_kernel
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.simulator import AI, HUMAN
+from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import AI, HUMAN
 
 ValueFunction = Callable[[torch.Tensor], torch.Tensor]
 REGIME_NAMES = {HUMAN: "human", AI: "ai"}

@@ -21,7 +21,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 
 class DGMBlock(nn.Module):

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import torch
 from tqdm.auto import tqdm
 
+from oversight_rl.checks import check_range
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.hjb import REGIME_NAMES, BenchmarkHJB, StatePoints
 
@@ -44,13 +45,11 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         for name in ("updates", "batch_size", "dev_interval", "quadrature"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name}={getattr(self, name)} is out of range; allowed: >= 1")
+            check_range(f"solve.{name}", getattr(self, name), 1, integer=True)
         for name in ("learning_rate", "grad_clip", "residual_scale"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name}={getattr(self, name)} is out of range; allowed: (0, inf)")
-        if not 0 <= self.lr_floor <= 1:
-            raise ValueError(f"lr_floor={self.lr_floor} is out of range; allowed: [0, 1]")
+            check_range(f"solve.{name}", getattr(self, name), 0.0, low_open=True)
+        check_range("solve.lr_floor", self.lr_floor, 0.0, 1.0)
+        check_range("solve.seed", self.seed, 0, integer=True)
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Gymnasium access to the turbulent-oversight simulator.
 
 Both classes drive the batched TorchRL simulator built by
-:func:`oversight_rl.evaluation.make_env` (the simulator, the Hawkes filter bank and the
+:func:`oversight_rl.envs.factory.make_env` (the simulator, the Hawkes filter bank and the
 46-number policy observation of spec section 5); no physics lives here.
 
 * :class:`TurbulentOversightGymEnv`: one path, a ``gymnasium.Env``.
@@ -33,24 +33,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 
-# a module import: oversight_rl.evaluation itself imports oversight_rl.envs, which imports this
-from oversight_rl import evaluation
-from oversight_rl.config import DTYPES
-from oversight_rl.envs.turbulent_oversight import initial_regimes
-from oversight_rl.params import REWARD_COMPONENTS, ModelParams
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.simulator import AI, HUMAN
+from oversight_rl.envs.factory import EnvSpec, make_env, torch_dtype
+from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import AI, HUMAN, initial_regimes
 
 ENV_ID = "oversight_rl/TurbulentOversight-v0"
 INFO_SCALARS = ("recommendation_error", "qv", "human_time", "human_effort", "switches")
 Regimes = int | str | Sequence[int] | np.ndarray
-
-
-def _torch_dtype(dtype: str | torch.dtype) -> torch.dtype:
-    resolved = DTYPES.get(dtype) if isinstance(dtype, str) else dtype
-    if resolved not in (torch.float32, torch.float64):
-        raise ValueError(f"dtype must be 'float32', 'float64' or that torch dtype, got {dtype!r}")
-    return resolved
 
 
 def _make_env(
@@ -63,16 +53,9 @@ def _make_env(
     path_ids: torch.Tensor | None = None,
     device: str = "cpu",
 ) -> TransformedEnv:
-    return evaluation.make_env(
-        params,
-        batch_size,
-        initial_regimes(initial_regime, batch_size),
-        filters=filters,
-        path_ids=path_ids,
-        dtype=_torch_dtype(dtype),
-        device=device,
-        recommender=recommender,
-    )
+    spec = EnvSpec(params, torch_dtype(dtype, "dtype"), device, recommender=recommender)
+    regimes = initial_regimes(initial_regime, batch_size)
+    return make_env(spec, batch_size, regimes, filters=filters, path_ids=path_ids)
 
 
 def _action_box(env: TransformedEnv) -> spaces.Box:

@@ -2,39 +2,20 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import fields
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from oversight_rl.params import REWARD_COMPONENTS, ModelParams
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.simulator import AI, HUMAN, SimState, Simulator
+from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import AI, HUMAN, initial_regimes
+from oversight_rl.physics.simulator import SimState, Simulator
 
 ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
-
-
-def initial_regimes(value: int | str | Sequence[int] | torch.Tensor, n: int) -> torch.Tensor:
-    """Per-path initial regimes (long, CPU) from 0 (Human), 1 (AI), ``"split"`` (first half
-    Human, second half AI) or ``n`` such entries."""
-    if isinstance(value, str):
-        if value != "split":
-            raise ValueError(f"initial_regime must be 0, 1, 'split' or {n} entries, got {value!r}")
-        out = torch.full((n,), AI, dtype=torch.long)
-        out[: n // 2] = HUMAN
-        return out
-    out = torch.as_tensor(np.asarray(value) if not torch.is_tensor(value) else value)
-    out = out.detach().cpu().long()
-    if out.shape not in ((), (n,)) or not bool(((out == HUMAN) | (out == AI)).all()):
-        raise ValueError(
-            f"initial_regime must be 0 (Human), 1 (AI), 'split' or {n} such entries, got {value!r}"
-        )
-    return out.expand(n).clone()
 
 
 class TurbulentOversightEnv(EnvBase):
@@ -62,8 +43,8 @@ class TurbulentOversightEnv(EnvBase):
     Args:
         params: model parameters (baseline if None).
         batch_size: number of paths.
-        initial_regime: 0 (Human), 1 (AI), ``"split"`` (first half Human, second half AI) or a
-            tensor of per-path regimes; each reset restores the path's assigned regime unless the
+        initial_regime: 0 or ``"human"``, 1 or ``"ai"``, ``"split"`` (first half Human, second
+            half AI) or a tensor of per-path regimes; each reset restores the path's assigned regime unless the
             reset tensordict carries an ``initial_regime`` entry, which reassigns it.
         path_ids: the noise identities of the paths (``arange(batch_size)`` by default).
         seed: initial seed of the noise streams.

@@ -1,6 +1,6 @@
 """Networks shared by every learner: regime-routed networks and the squashed-Gaussian policy."""
 
-from oversight_rl.models.policy import (
+from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
     LatentToControls,
     ModelConfig,

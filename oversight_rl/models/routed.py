@@ -17,6 +17,7 @@ import torch
 from torch import nn
 from torchrl.modules import MLP
 
+
 def orthogonal_mlp(
     in_features: int,
     out_features: int,

@@ -1,7 +1,7 @@
 """Training checkpoints: save, load, resume, and re-load a trained policy for evaluation.
 
-A checkpoint is one ``torch.save`` file of plain containers and tensors (loadable with
-``weights_only=True``): the composed config, the learner's networks and optimiser states, the
+A checkpoint is one sealed file (:mod:`oversight_rl.sealed`: plain containers and tensors with
+their SHA-256 digest, verified at load): the composed config, the learner's networks and optimiser states, the
 collector's state (carried tensordict, simulator state, episode counters), the loop's position
 (rollouts, transitions, next development evaluation, best value so far), the RNG state and the
 accumulated timings. ``checkpoints/last.pt`` is rewritten after every
@@ -14,41 +14,29 @@ improves. Both are written atomically (temporary file, then rename).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from oversight_rl.algorithms import make_learner
-from oversight_rl.models.policy import DeterministicPolicy
+from oversight_rl.models.actor_critic import DeterministicPolicy
+from oversight_rl.sealed import load_sealed, save_sealed
 
-FORMAT = 1
+KIND = "training checkpoint"
 
 
 def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    """Write ``state`` (plus the format version) to ``path`` atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    torch.save({"format": FORMAT, **state}, tmp)
-    os.replace(tmp, path)
+    """Write ``state`` to ``path`` atomically, sealed with its digest."""
+    save_sealed(path, KIND, state)
 
 
 def load_checkpoint(path: Path | str) -> dict[str, Any]:
-    """Read a checkpoint written by :func:`save_checkpoint`.
+    """Read a checkpoint written by :func:`save_checkpoint` (digest verified).
 
     Raises:
         FileNotFoundError: if ``path`` does not exist.
-        ValueError: if it is not a checkpoint of this format.
+        CheckpointError: if it is not an intact training checkpoint.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise ValueError(f"{path} is not an oversight_rl training checkpoint (format {FORMAT})")
-    return state
+    return load_sealed(path, KIND)
 
 
 def resolve_checkpoint(path: Path | str, name: str = "last.pt") -> Path:
@@ -68,7 +56,7 @@ def load_policy(checkpoint_path: Path | str, name: str | None = None) -> Determi
 
     Returns:
         A callable ``tensordict -> tensordict`` writing ``"action"``, with ``filters`` (pass it
-        to the :class:`~oversight_rl.evaluation.Evaluator`) and ``starts`` attributes.
+        to the :class:`~oversight_rl.analysis.evaluator.Evaluator`) and ``starts`` attributes.
     """
     state = load_checkpoint(resolve_checkpoint(checkpoint_path, "best.pt"))
     cfg = state["config"]

@@ -20,7 +20,7 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import TransformedEnv
 
-from oversight_rl.config import STARTS
+from oversight_rl.physics.regimes import STARTS
 
 
 class RolloutCollector:
@@ -37,9 +37,9 @@ class RolloutCollector:
             ``"policy"`` (inference).
 
     Examples:
-        >>> from oversight_rl.evaluation import make_env
-        >>> from oversight_rl.params import ModelParams
-        >>> from oversight_rl.policies import ConstantPolicy
+        >>> from oversight_rl.analysis.evaluator import make_env
+        >>> from oversight_rl.physics.params import ModelParams
+        >>> from oversight_rl.analysis.baselines import ConstantPolicy
         >>> env = make_env(ModelParams(), 4, "split", seed=0)
         >>> collector = RolloutCollector(env, ConstantPolicy(), 3, ["action", ("next", "reward")])
         >>> data, stats = collector.rollout()

@@ -10,26 +10,21 @@ learners' config classes; the yaml files hold only choices.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig
 
 from oversight_rl.algorithms import LEARNERS
-from oversight_rl.algorithms.base import check_range, dataclass_from
-from oversight_rl.algorithms.ppo import PPOConfig, check_ppo_config
-from oversight_rl.config import (
-    STARTS,
-    EvalConfig,
-    check_eval_config,
-    model_params,
-    register_configs,
-)
-from oversight_rl.models.policy import ModelConfig, check_model_config
-from oversight_rl.params import ModelParams
-from oversight_rl.training.loggers import LoggerConfig, check_logger_config
+from oversight_rl.algorithms.ppo import PPOConfig
+from oversight_rl.analysis.evaluator import EvalConfig
+from oversight_rl.checks import check_range, structured
+from oversight_rl.envs.factory import EnvConfig
+from oversight_rl.models.actor_critic import ModelConfig, check_model_controls
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import STARTS
+from oversight_rl.run_folder import read_summary
+from oversight_rl.training.loggers import LoggerConfig
 
 
 @dataclass
@@ -40,6 +35,24 @@ class CollectorConfig:
     envs: int = 1024
     decisions_per_rollout: int = 32
     total_transitions: int = 15_728_640
+
+    def __post_init__(self) -> None:
+        check_range("collector.envs", self.envs, 2, integer=True)
+        if self.envs % 2:
+            raise ValueError(
+                f"collector.envs={self.envs} is out of range; allowed: even integers >= 2 "
+                "(exactly half Human starts and half AI starts)"
+            )
+        check_range("collector.decisions_per_rollout", self.decisions_per_rollout, 1, integer=True)
+        size = self.rollout_size
+        check_range("collector.total_transitions", self.total_transitions, size, integer=True)
+        if self.total_transitions % size:
+            low = self.total_transitions // size * size
+            raise ValueError(
+                f"collector.total_transitions={self.total_transitions} is not a whole number of "
+                f"rollouts of collector.envs x collector.decisions_per_rollout = {size}; "
+                f"allowed: multiples of {size} (e.g. {low} or {low + size})"
+            )
 
     @property
     def rollout_size(self) -> int:
@@ -60,6 +73,20 @@ class TrainEvalConfig(EvalConfig):
     dev_seed: int = 1
     dev_interval: int = 786_432
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("eval.dev_paths", self.dev_paths, 2, integer=True)
+        check_range("eval.dev_seed", self.dev_seed, 0, integer=True)
+        check_range("eval.dev_interval", self.dev_interval, 1, integer=True)
+        if self.dev_seed == self.seed:
+            raise ValueError(
+                f"eval.dev_seed={self.dev_seed} equals eval.seed; allowed: any other integer "
+                "(the final evaluation must use fresh paths)"
+            )
+
+
+BENCHMARKS = {"pure_ai": ("Pure AI", "oversight_rl.analysis.baselines.PureAIPolicy")}
+
 
 @dataclass
 class ReportConfig:
@@ -77,19 +104,30 @@ class ReportConfig:
     path_start: str = "ai_start"
     path_candidates: int = 64
 
+    def __post_init__(self) -> None:
+        unknown = [b for b in self.benchmarks if b not in BENCHMARKS]
+        if unknown:
+            raise ValueError(
+                f"report.benchmarks={list(self.benchmarks)} is invalid; "
+                f"allowed: subsets of {sorted(BENCHMARKS)}"
+            )
+        if self.path_start not in STARTS:
+            raise ValueError(
+                f"report.path_start={self.path_start!r} is unknown; allowed: {list(STARTS)}"
+            )
+        check_range("report.path_candidates", self.path_candidates, 1, integer=True)
+
 
 def control_high(params: ModelParams) -> tuple[float, float, float]:
     """Upper bounds ``(a_max, e_max, nu_max)`` of the physical controls."""
     return (params.action_max, params.effort_max, params.switch_rate_max)
 
 
-BENCHMARKS = {"pure_ai": ("Pure AI", "oversight_rl.policies.PureAIPolicy")}
-
-
 @dataclass
 class TrainSettings:
     """A validated training config, as typed objects."""
 
+    env: EnvConfig
     algo: PPOConfig
     model: ModelConfig
     collector: CollectorConfig
@@ -99,34 +137,27 @@ class TrainSettings:
     seed: int
     stop_after_rollouts: int | None
     checkpoint_every_rollouts: int
+    threads: int | None
     progress: bool
 
 
-def register_train_configs() -> None:
-    """Register the schemas of the training groups (and those of ``oversight_rl.evaluate``)."""
-    register_configs()
-    cs = ConfigStore.instance()
-    cs.store(group="eval", name="training", node=TrainEvalConfig)
-    cs.store(group="algo", name="ppo_schema", node=PPOConfig)
-    cs.store(group="model", name="mlp", node=ModelConfig)
-    cs.store(group="collector", name="collector_schema", node=CollectorConfig)
-    cs.store(group="logger", name="logger_schema", node=LoggerConfig)
-    cs.store(group="report", name="default", node=ReportConfig)
-
-
-def _int(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name}={value!r} is out of range; allowed: integers >= {low}")
-    return value
+def training_schemas() -> list[tuple[str, str, type]]:
+    """``(group, name, schema)`` of the training groups, for the ConfigStore."""
+    return [
+        ("eval", "training", TrainEvalConfig),
+        *((("algo", f"{name}_schema", schema) for name, (schema, _) in LEARNERS.items())),
+        ("model", "mlp", ModelConfig),
+        ("collector", "collector_schema", CollectorConfig),
+        ("logger", "logger_schema", LoggerConfig),
+        ("report", "default", ReportConfig),
+    ]
 
 
 def check_comparable(folder: Path, paths: int) -> None:
     """A ``report.compare`` run must exist and be evaluated on the same number of common-noise
     paths per start as this run (else its numbers are not paired with ours)."""
-    summary = folder / "summary.json"
-    if not summary.is_file():
-        raise ValueError(f"report.compare: {folder} has no summary.json")
-    theirs = {s["n_paths"] + s["invalid_paths"] for s in json.loads(summary.read_text()).values()}
+    summary = read_summary(folder, "report.compare")
+    theirs = {s["n_paths"] + s["invalid_paths"] for s in summary.values()}
     if theirs != {paths}:
         raise ValueError(
             f"report.compare: {folder} was evaluated on {sorted(theirs)} paths per start, this "
@@ -135,85 +166,57 @@ def check_comparable(folder: Path, paths: int) -> None:
 
 
 def check_train_config(cfg: DictConfig) -> TrainSettings:
-    """Validate a composed training config at start-up.
+    """Turn a composed training config into typed settings, at start-up.
 
-    Every error is a ``ValueError`` naming the field and its allowed range (an unknown
-    ``algo=...`` choice is already refused by Hydra, which lists the available ones).
-
-    Returns:
-        The typed settings.
+    Hydra checks keys and types; each group's dataclass checks its ranges on construction;
+    this adds the checks across groups. Every error is a ``ValueError`` naming the field, its
+    value and its allowed range.
     """
     learner = cfg.algo.get("learner", "ppo")
     if learner not in LEARNERS:
         raise ValueError(f"algo.learner={learner!r} is unknown; allowed: {sorted(LEARNERS)}")
-    schema, _ = LEARNERS[learner]
-    algo = dataclass_from(schema, cfg.algo, "algo")
-    collector = dataclass_from(CollectorConfig, cfg.collector, "collector")
-    evaluation = dataclass_from(TrainEvalConfig, cfg.eval, "eval")
-    model = dataclass_from(ModelConfig, cfg.model, "model")
-    logger = dataclass_from(LoggerConfig, cfg.logger, "logger")
-    report = dataclass_from(ReportConfig, cfg.report, "report")
-
-    envs = _int("collector.envs", collector.envs, 2)
-    if envs % 2:
+    schemas = {
+        "env": EnvConfig,
+        "algo": LEARNERS[learner][0],
+        "model": ModelConfig,
+        "collector": CollectorConfig,
+        "eval": TrainEvalConfig,
+        "logger": LoggerConfig,
+        "report": ReportConfig,
+    }  # a resumed run's saved config is a plain mapping: give it its schemas again
+    groups = {name: structured(schema, cfg[name], name) for name, schema in schemas.items()}
+    algo, collector, evaluation = groups["algo"], groups["collector"], groups["eval"]
+    if algo.minibatch_size > collector.rollout_size:
         raise ValueError(
-            f"collector.envs={envs} is out of range; allowed: even integers >= 2 "
-            "(exactly half Human starts and half AI starts)"
+            f"algo.minibatch_size={algo.minibatch_size} is out of range; "
+            f"allowed: [1, {collector.rollout_size}] "
+            "(the rollout size collector.envs x collector.decisions_per_rollout)"
         )
-    _int("collector.decisions_per_rollout", collector.decisions_per_rollout, 1)
-    total = _int("collector.total_transitions", collector.total_transitions, 1)
-    if total < collector.rollout_size:
-        raise ValueError(
-            f"collector.total_transitions={total} is out of range; allowed: >= one rollout of "
-            f"collector.envs x collector.decisions_per_rollout = {collector.rollout_size}"
-        )
-    if isinstance(algo, PPOConfig):
-        check_ppo_config(algo, collector.rollout_size)
-    params = model_params(cfg.env)  # validates env.params
-    check_model_config(model, control_high(params))
-    check_eval_config(cfg.eval)
-    _int("eval.dev_paths", evaluation.dev_paths, 2)
-    _int("eval.dev_interval", evaluation.dev_interval, 1)
-    seed = _int("seed", cfg.seed, 0)
+    params: ModelParams = groups["env"].params
+    check_model_controls(groups["model"], control_high(params))
+    seed = cfg.seed
+    check_range("seed", seed, 0, integer=True)
     for name in ("dev_seed", "seed"):
         if getattr(evaluation, name) == seed:
             raise ValueError(
                 f"eval.{name}={seed} equals the training seed; allowed: any other integer "
                 "(training, development and final paths must not share noise)"
             )
-    if evaluation.dev_seed == evaluation.seed:
-        raise ValueError(
-            f"eval.dev_seed={evaluation.dev_seed} equals eval.seed; allowed: any other integer "
-            "(the final evaluation must use fresh paths)"
-        )
-    check_logger_config(logger)
-    unknown = [b for b in report.benchmarks if b not in BENCHMARKS]
-    if unknown:
-        raise ValueError(
-            f"report.benchmarks={list(report.benchmarks)} is invalid; "
-            f"allowed: subsets of {sorted(BENCHMARKS)}"
-        )
-    if report.path_start not in STARTS:
-        raise ValueError(
-            f"report.path_start={report.path_start!r} is unknown; allowed: {list(STARTS)}"
-        )
-    _int("report.path_candidates", report.path_candidates, 1)
-    for other in report.compare:
+    for other in groups["report"].compare:
         check_comparable(Path(other), evaluation.paths)
     stop = cfg.get("stop_after_rollouts")
     if stop is not None:
-        _int("stop_after_rollouts", stop, 1)
-    every = _int("checkpoint_every_rollouts", cfg.get("checkpoint_every_rollouts", 1), 1)
-    check_range("threads", cfg.get("threads") or 1, 1)
+        check_range("stop_after_rollouts", stop, 1, integer=True)
+    every = cfg.get("checkpoint_every_rollouts", 1)
+    check_range("checkpoint_every_rollouts", every, 1, integer=True)
+    threads = cfg.get("threads")
+    if threads is not None:
+        check_range("threads", threads, 1, integer=True)
     return TrainSettings(
-        algo=algo,
-        model=model,
-        collector=collector,
-        eval=evaluation,
-        logger=logger,
-        report=report,
+        **groups,
         seed=seed,
         stop_after_rollouts=stop,
         checkpoint_every_rollouts=every,
+        threads=threads,
         progress=bool(cfg.get("progress", True)),
     )

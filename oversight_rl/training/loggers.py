@@ -32,12 +32,13 @@ class LoggerConfig:
     group: str | None = None  # wandb only
     tags: list[str] = field(default_factory=list)  # wandb only
 
-
-def check_logger_config(cfg: LoggerConfig) -> None:
-    if cfg.backend not in BACKENDS:
-        raise ValueError(f"logger.backend={cfg.backend!r} is unknown; allowed: {list(BACKENDS)}")
-    if cfg.mode not in WANDB_MODES:
-        raise ValueError(f"logger.mode={cfg.mode!r} is unknown; allowed: {list(WANDB_MODES)}")
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ValueError(
+                f"logger.backend={self.backend!r} is unknown; allowed: {list(BACKENDS)}"
+            )
+        if self.mode not in WANDB_MODES:
+            raise ValueError(f"logger.mode={self.mode!r} is unknown; allowed: {list(WANDB_MODES)}")
 
 
 class CSVMetrics:
@@ -119,7 +120,6 @@ class MetricLogger:
         config: dict | None = None,
         resume_step: int | None = None,
     ) -> None:
-        check_logger_config(cfg)
         self.csv = CSVMetrics(Path(run_dir) / "metrics", resume_step)
         self.backend = _make_backend(Path(run_dir), cfg, name) if cfg.backend != "csv" else None
         if self.backend is not None and config is not None:

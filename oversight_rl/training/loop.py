@@ -22,7 +22,7 @@ import torch
 from tqdm.auto import tqdm
 
 from oversight_rl.algorithms.base import Learner
-from oversight_rl.evaluation import Evaluator
+from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.training.checkpoint import save_checkpoint
 from oversight_rl.training.collector import RolloutCollector
 from oversight_rl.training.loggers import MetricLogger

@@ -17,7 +17,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 
 def filter_update(

@@ -9,14 +9,13 @@
   dashed lines at the switches: X, net running reward and terminal reward, the two intensities,
   QV, regime, switching intensity, action (human or AI) and effort.
 
-A summary is the per-start output of :meth:`oversight_rl.evaluation.Evaluator.summarise`
+A summary is the per-start output of :meth:`oversight_rl.analysis.evaluator.Evaluator.summarise`
 (``{start: stats}``); the functions take ``{method label: summary}``. Figures use matplotlib's
 Agg backend (no display needed).
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib
@@ -27,11 +26,10 @@ import numpy as np
 import torch
 from torchrl.envs.utils import step_mdp
 
-from oversight_rl.config import STARTS
-from oversight_rl.evaluation import Policy, make_env
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.stats import format_table
+from oversight_rl.analysis.evaluator import Policy
+from oversight_rl.analysis.stats import format_cell, format_table
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.physics.regimes import STARTS
 
 START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}
 COMPARISON = (
@@ -39,16 +37,6 @@ COMPARISON = (
     ("volatility", "mean path volatility"),
     ("terminal_quality", "mean X_T"),
 )
-
-
-def _cell(stat: dict | None, digits: int = 3) -> str:
-    if stat is None or stat.get("mean") is None or math.isnan(stat["mean"]):
-        return "n/a"
-
-    def num(v):
-        return "n/a" if v is None or math.isnan(v) else f"{v:.{digits}f}"
-
-    return f"{num(stat['mean'])} [{num(stat['ci_low'])}, {num(stat['ci_high'])}]"
 
 
 def method_table(results: dict[str, dict[str, dict]], digits: int = 3) -> str:
@@ -63,7 +51,7 @@ def method_table(results: dict[str, dict[str, dict]], digits: int = 3) -> str:
     """
     lines = ["| method | AI start | Human start |", "| --- | --- | --- |"]
     for method, summary in results.items():
-        cells = [_cell(summary.get(s, {}).get("objective"), digits) for s in STARTS]
+        cells = [format_cell(summary.get(s, {}).get("objective"), digits) for s in STARTS]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -114,14 +102,12 @@ def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> P
 
 def trace_paths(
     policy: Policy,
-    params: ModelParams,
+    spec: EnvSpec,
     start: str,
     paths: int,
     seed: int,
     *,
     filters: bool = True,
-    recommender: NominalRecommender | None = None,
-    dtype: torch.dtype = torch.float32,
 ) -> dict[str, np.ndarray]:
     """Per-decision records of ``policy`` on ``paths`` common-noise paths from ``start``.
 
@@ -136,16 +122,9 @@ def trace_paths(
         ``clip(a_raw, 0, 1)`` at the interval's start in AI mode -- the effective ``effort``
         and the ``terminal_reward`` ``g(X_T)`` on the last interval).
     """
-    env = make_env(
-        params,
-        paths,
-        STARTS[start],
-        filters=filters,
-        path_ids=torch.arange(paths),
-        seed=seed,
-        dtype=dtype,
-        recommender=recommender,
-    )
+    params = spec.params
+    env = make_env(spec, paths, STARTS[start], filters=filters, path_ids=torch.arange(paths),
+                   seed=seed)
     env.set_seed(seed)
     td = env.reset()
     rec: dict[str, list] = {

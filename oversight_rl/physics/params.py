@@ -208,6 +208,35 @@ class ModelParams:
         return self.excitation_scale * a0
 
     @property
+    def excitation_radius(self) -> float:
+        """Spectral radius of the (scaled) excitation matrix."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.excitation_matrix))))
+
+    @property
+    def branching_ratio(self) -> float:
+        """Spectral radius of the excitation matrix times the power-law kernel's integral
+        ``int_0^inf (1 + rho r)^(-beta) dr = 1 / (rho (beta - 1))`` (infinite for beta <= 1):
+        the mean number of incidents each incident triggers without effort. At or above 1 the
+        Hawkes process is explosive (0.5 at baseline)."""
+        radius = self.excitation_radius
+        if radius == 0.0:
+            return 0.0
+        if self.kernel_beta <= 1.0:
+            return math.inf
+        return radius / (self.kernel_rho * (self.kernel_beta - 1.0))
+
+    def check_stable(self) -> None:
+        """Raise ``ValueError`` with the number if the incident process is explosive."""
+        ratio = self.branching_ratio
+        if ratio >= 1.0:
+            raise ValueError(
+                f"env.params: the branching ratio is {ratio:.4g} >= 1 (spectral radius of the "
+                f"excitation matrix {self.excitation_radius:.4g} x kernel integral 1/(rho (beta - 1)) with rho={self.kernel_rho}, "
+                f"beta={self.kernel_beta}): the incident process is explosive and the paths "
+                "would break the thinning bound; allowed: branching ratio < 1 (0.5 at baseline)"
+            )
+
+    @property
     def human_fixed_cost_scaled(self) -> float:
         return self.human_cost_scale * self.human_fixed_cost
 

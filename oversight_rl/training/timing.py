@@ -1,6 +1,6 @@
 """Wall-clock of training at the configured settings, and its extrapolation to the full budget.
 
-    python -m oversight_rl.training.benchmark [--rollouts 3] [--threads N] [--dev] [overrides...]
+    python -m oversight_rl.training.timing [--rollouts 3] [--threads N] [--dev] [overrides...]
 
 (``--threads`` defaults to the config's ``threads``.)
 
@@ -25,7 +25,9 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_module
 
-from oversight_rl.training.config import check_train_config, register_train_configs
+from oversight_rl.config import register_configs
+from oversight_rl.training.build import build
+from oversight_rl.training.config import check_train_config
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -36,14 +38,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
-    register_train_configs()
+    register_configs()
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         cfg = compose(config_name="train", overrides=["progress=false", *args.overrides])
     threads = args.threads or cfg.get("threads")
     if threads:
         torch.set_num_threads(int(threads))
-    from oversight_rl.train import build  # after the config registration
-
     settings = check_train_config(cfg)
     with tempfile.TemporaryDirectory() as tmp:
         trainer, _ = build(cfg, settings, Path(tmp), None)

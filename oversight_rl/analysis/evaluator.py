@@ -2,74 +2,70 @@
 
 :class:`Evaluator` runs a policy on ``paths`` common-noise paths per initial regime in one
 batched environment (the two starts share path identities, hence noise), collects the per-path
-records of spec section 9 and summarises them with :mod:`oversight_rl.stats`.
+records of spec section 9 and summarises them with :mod:`oversight_rl.analysis.stats`.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs import TransformedEnv
 from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
-from oversight_rl.config import STARTS
-from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
-from oversight_rl.stats import BurstTracker, paired_difference, summarise
-from oversight_rl.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.analysis.stats import BurstTracker, paired_difference, summarise
+from oversight_rl.checks import check_range
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.physics.regimes import STARTS
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
 
 
-def make_env(
-    params: ModelParams,
-    batch_size: int,
-    initial_regime: int | str | torch.Tensor,
-    *,
-    filters: bool = True,
-    path_ids: torch.Tensor | None = None,
-    seed: int = 0,
-    dtype: torch.dtype = torch.float32,
-    device: str = "cpu",
-    recommender: NominalRecommender | None = None,
-    max_reported_incidents: int = 8,
-) -> TransformedEnv:
-    """The simulator with the filter bank and the 46-number policy observation."""
-    base = TurbulentOversightEnv(
-        params,
-        batch_size=batch_size,
-        initial_regime=initial_regime,
-        path_ids=path_ids,
-        seed=seed,
-        dtype=dtype,
-        device=device,
-        recommender=recommender,
-        max_reported_incidents=max_reported_incidents,
-    )
-    rates = params.filter_rates
-    return TransformedEnv(base, Compose(HawkesFilterBank(rates, enabled=filters), PolicyObservation()))
+@dataclass
+class EvalConfig:
+    """The ``eval`` config group: paths per initial regime, the common-noise seed, the starts
+    and the fraction of invalid paths a valid run may have (none by default)."""
+
+    paths: int = 4096
+    seed: int = 2024
+    starts: list[str] = field(default_factory=lambda: list(STARTS))
+    progress: bool = True
+    # fraction of invalid paths (broken simulator bounds, over all starts) a run may have and
+    # still count as valid; above it the run is marked invalid and its entry point exits 1
+    max_invalid_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("eval.paths", self.paths, 2, integer=True)
+        check_range("eval.max_invalid_fraction", self.max_invalid_fraction, 0.0, 1.0)
+        check_range("eval.seed", self.seed, 0, integer=True)
+        check_starts("eval.starts", self.starts)
+
+
+def check_starts(name: str, starts: Sequence[str]) -> None:
+    """Raise ``ValueError`` unless ``starts`` is a non-empty list of distinct known starts."""
+    if not starts or any(s not in STARTS for s in starts) or len(set(starts)) != len(starts):
+        raise ValueError(
+            f"{name}={list(starts)} is invalid; allowed: a non-empty subset of {list(STARTS)}"
+        )
 
 
 class Evaluator:
     """Evaluates policies on common-noise paths from each initial regime.
 
     Args:
-        params: model parameters.
+        spec: the simulated environment (parameters, dtype, device, recommender).
         paths: paths per initial regime.
         seed: the evaluation seed (the same for every policy: common random numbers).
         starts: which of ``"ai_start"``, ``"human_start"`` to run.
         filters: compute the filter bank (False: the filter coordinates stay zero).
-        dtype, device: of the simulation.
-        recommender: a prebuilt nominal recommender (loaded from its cache if None).
         progress: show a progress bar.
 
     Examples:
-        >>> from oversight_rl.policies import PureAIPolicy
-        >>> evaluator = Evaluator(ModelParams(), paths=64, progress=False)
+        >>> from oversight_rl.analysis.baselines import PureAIPolicy
+        >>> evaluator = Evaluator(EnvSpec(), paths=64, progress=False)
         >>> records = evaluator.run(PureAIPolicy())
         >>> sorted(records)
         ['ai_start']
@@ -78,27 +74,20 @@ class Evaluator:
 
     def __init__(
         self,
-        params: ModelParams,
+        spec: EnvSpec,
         paths: int = 4096,
         seed: int = 2024,
         starts: Sequence[str] = tuple(STARTS),
         *,
         filters: bool = True,
-        dtype: torch.dtype = torch.float32,
-        device: str = "cpu",
-        recommender: NominalRecommender | None = None,
-        max_reported_incidents: int = 8,
         progress: bool = True,
     ) -> None:
-        unknown = [s for s in starts if s not in STARTS]
-        if unknown or not starts:
-            raise ValueError(f"starts={list(starts)} is invalid; allowed: subsets of {list(STARTS)}")
-        if paths < 2:
-            raise ValueError(f"paths={paths} is out of range; allowed: integers >= 2")
-        self.params, self.paths, self.seed, self.starts = params, int(paths), int(seed), tuple(starts)
-        self.filters, self.dtype, self.device, self.progress = filters, dtype, device, progress
-        self.max_reported_incidents = max_reported_incidents
-        self.recommender = recommender if recommender is not None else NominalRecommender(params)
+        check_starts("starts", starts)
+        check_range("paths", paths, 2, integer=True)
+        check_range("seed", seed, 0, integer=True)
+        self.spec, self.params = spec, spec.params
+        self.paths, self.seed, self.starts = int(paths), int(seed), tuple(starts)
+        self.filters, self.device, self.progress = filters, spec.device, progress
 
     def run(self, policy: Policy, starts: Sequence[str] | None = None) -> dict[str, dict]:
         """Per-path records of ``policy`` for each start it supports.
@@ -106,7 +95,7 @@ class Evaluator:
         Starts the policy does not list in its ``starts`` attribute (if it has one) are skipped.
 
         Returns:
-            ``{start: records}`` with the record keys of :func:`oversight_rl.stats.summarise`
+            ``{start: records}`` with the record keys of :func:`oversight_rl.analysis.stats.summarise`
             plus ``"reward"`` (the summed rewards, equal to the objective).
         """
         starts = [s for s in (starts or self.starts) if s in getattr(policy, "starts", STARTS)]
@@ -115,16 +104,12 @@ class Evaluator:
         n = self.paths
         regimes = torch.cat([torch.full((n,), STARTS[s], dtype=torch.long) for s in starts])
         env = make_env(
-            self.params,
+            self.spec,
             n * len(starts),
             regimes,
             filters=self.filters,
             path_ids=torch.arange(n).repeat(len(starts)),
             seed=self.seed,
-            dtype=self.dtype,
-            device=self.device,
-            recommender=self.recommender,
-            max_reported_incidents=self.max_reported_incidents,
         )
         records = self._rollout(env, policy, f"evaluate {policy!r}")
         return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()} for i, s in enumerate(starts)}

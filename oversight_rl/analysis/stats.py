@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import torch
 
-from oversight_rl.params import REWARD_COMPONENTS
+from oversight_rl.physics.params import REWARD_COMPONENTS
 
 Z90 = 1.6448536269514722  # standard normal 0.95 quantile (the spec rounds it to 1.64485)
 
@@ -364,9 +364,13 @@ TABLE_COLUMNS = (
 )
 
 
-def _cell(stat: dict[str, float], digits: int) -> str:
+def format_cell(stat: dict[str, float] | None, digits: int = 3) -> str:
+    """``mean [ci_low, ci_high]``; ``n/a`` for a missing statistic or nan (None in JSON)."""
+    if stat is None:
+        return "n/a"
+
     def num(v: float) -> str:
-        return "n/a" if v is None or math.isnan(v) else f"{v:.{digits}f}"  # None: nan read from JSON
+        return "n/a" if v is None or math.isnan(v) else f"{v:.{digits}f}"
 
     return f"{num(stat['mean'])} [{num(stat['ci_low'])}, {num(stat['ci_high'])}]"
 
@@ -384,7 +388,7 @@ def format_table(summaries: dict[str, dict], markdown: bool = False, digits: int
     """
     header = ["", *(title for _, title in TABLE_COLUMNS), "invalid"]
     rows = [
-        [label, *(_cell(s[key], digits) for key, _ in TABLE_COLUMNS), str(s["invalid_paths"])]
+        [label, *(format_cell(s[key], digits) for key, _ in TABLE_COLUMNS), str(s["invalid_paths"])]
         for label, s in summaries.items()
     ]
     if markdown:

@@ -2,7 +2,7 @@
 
 At each decision epoch :class:`GreedyHJBPolicy` reads the state it is entitled to: ``t``,
 ``quality`` (X), ``regime``, the filter bank restricted to the kernel's active filters (the
-public ``"filters"`` of :class:`~oversight_rl.transforms.HawkesFilterBank` equal the
+public ``"filters"`` of :class:`~oversight_rl.envs.transforms.HawkesFilterBank` equal the
 simulator's state), and for the oracle the recommendation error ``R`` from
 ``("info", "recommendation_error")``. It differentiates the networks, maximises the
 Hamiltonian (:meth:`~oversight_rl.dgm.hjb.BenchmarkHJB.greedy_controls`) and commits
@@ -22,7 +22,7 @@ import torch
 from tensordict import TensorDictBase
 
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
-from oversight_rl.simulator import AI, HUMAN
+from oversight_rl.physics.regimes import AI, HUMAN
 
 
 class GreedyHJBPolicy:
@@ -37,7 +37,7 @@ class GreedyHJBPolicy:
         name: label used in progress bars and tables.
 
     Examples:
-        >>> from oversight_rl.evaluation import Evaluator  # doctest: +SKIP
+        >>> from oversight_rl.analysis.evaluator import Evaluator  # doctest: +SKIP
         >>> policy = GreedyHJBPolicy(hjb, networks)  # doctest: +SKIP
         >>> records = Evaluator(params, paths=4096).run(policy)  # doctest: +SKIP
     """

@@ -8,23 +8,23 @@ No TensorDict is built here; :class:`~oversight_rl.envs.TurbulentOversightEnv` w
 
 Internally the simulator carries only the *active* filters (non-zero kernel weight): the others
 never change an intensity. The public 40-filter bank is rebuilt by the
-:class:`~oversight_rl.transforms.HawkesFilterBank` transform from the reported incident ages.
+:class:`~oversight_rl.envs.transforms.HawkesFilterBank` transform from the reported incident ages.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, fields
 
 import torch
 from scipy.stats import poisson
 
-from oversight_rl.kernel import fit_kernel
-from oversight_rl.noise import CommonNoise, box_muller, hash_to_uniform
-from oversight_rl.params import ModelParams
-from oversight_rl.recommender import NominalRecommender
-
-HUMAN, AI = 0, 1
+from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.noise import CommonNoise, box_muller, hash_to_uniform
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import AI, HUMAN
 
 
 @dataclass
@@ -160,6 +160,13 @@ class Simulator:
                 "AI cost or QV penalty differ); pass NominalRecommender(params) or None"
             )
         self.max_reported_incidents = int(max_reported_incidents)
+        if p.branching_ratio >= 1.0:
+            warnings.warn(
+                f"branching ratio {p.branching_ratio:.4g} >= 1: the incident process is "
+                "explosive; expect paths flagged invalid (thinning bound)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         self.kernel = fit_kernel(p)
         self.steps_per_decision = p.microsteps_per_decision
         self.steps_per_episode = p.microsteps_per_episode

@@ -35,8 +35,8 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
-from oversight_rl.config import STARTS
 from oversight_rl.models.routed import RegimeRouted, orthogonal_mlp
+from oversight_rl.physics.regimes import STARTS
 
 ACTIVATIONS = {"silu": nn.SiLU, "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 N_REGIMES = 2  # 0 Human, 1 AI
@@ -65,8 +65,11 @@ class ModelConfig:
     effort_init: float = 0.5
     switch_rate_init: float = 0.1
 
+    def __post_init__(self) -> None:
+        check_model_config(self)
 
-def check_model_config(cfg: ModelConfig, control_high: Sequence[float]) -> None:
+
+def check_model_config(cfg: ModelConfig) -> None:
     """Validate a model config; raises ``ValueError`` naming the field and its range."""
     if not cfg.hidden or any(int(w) < 1 for w in cfg.hidden):
         raise ValueError(
@@ -90,6 +93,10 @@ def check_model_config(cfg: ModelConfig, control_high: Sequence[float]) -> None:
             raise ValueError(
                 f"model.{name}={getattr(cfg, name)} is out of range; allowed: (0, inf)"
             )
+
+
+def check_model_controls(cfg: ModelConfig, control_high: Sequence[float]) -> None:
+    """The initial controls must lie strictly inside the control box ``(0, high)``."""
     for name, high in zip(("action_init", "effort_init", "switch_rate_init"), control_high):
         value = getattr(cfg, name)
         if not 0 < value < high:
@@ -185,7 +192,7 @@ def make_actor(cfg: ModelConfig, observation_dim: int, control_high: Sequence[fl
         ...     policy(td)["action"][0]
         tensor([0.5000, 0.5000, 0.1000])
     """
-    check_model_config(cfg, control_high)
+    check_model_controls(cfg, control_high)
     high = torch.as_tensor(control_high, dtype=torch.float64)
     inits = torch.tensor(
         [cfg.action_init, cfg.effort_init, cfg.switch_rate_init], dtype=torch.float64

@@ -6,7 +6,7 @@ fitted by non-negative least squares on the grid ``r = 0, h, ..., T`` with
 ``h = ModelParams.kernel_fit_step`` (the decision interval 0.05 by default: 161 points, 5 non-zero
 weights at baseline).
 
-Run ``python -m oversight_rl.kernel`` to print the fit of the baseline parameters.
+Run ``python -m oversight_rl.physics.kernel`` to print the fit of the baseline parameters.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import nnls
 
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 
 def power_law_kernel(r, rho: float, beta: float):

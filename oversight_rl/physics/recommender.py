@@ -43,7 +43,7 @@ import numpy as np
 import torch
 from scipy.linalg import solve_banded
 
-from oversight_rl.params import ModelParams
+from oversight_rl.physics.params import ModelParams
 
 SOLVER_VERSION = "fd-implicit-howard-v1"
 AI_ACTION_COST = 1.0  # coefficient of a^2 in the AI operating cost c_1(a) = k_AI + a^2

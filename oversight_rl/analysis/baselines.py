@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 
-from oversight_rl.config import STARTS
+from oversight_rl.physics.regimes import STARTS
 
 
 class ConstantPolicy:

@@ -1,0 +1,115 @@
+"""One description of the simulated environment, and the env that every entry point builds.
+
+:class:`EnvSpec` bundles what every environment of a run shares (parameters, dtype, device,
+the nominal recommender, the report capacity); :func:`make_env` builds the simulator with the
+Hawkes filter bank and the 46-number policy observation from it. :class:`EnvConfig` is the
+Hydra schema of the ``env`` group, and :meth:`EnvSpec.from_config` turns a composed config into
+a spec.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torchrl.envs import Compose, TransformedEnv
+
+from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def torch_dtype(name: str | torch.dtype, field_name: str = "env.dtype") -> torch.dtype:
+    """``torch.float32`` or ``torch.float64`` from its name (or itself)."""
+    resolved = DTYPES.get(name) if isinstance(name, str) else name
+    if resolved not in DTYPES.values():
+        raise ValueError(f"{field_name}={name!r} is not supported; allowed: {sorted(DTYPES)}")
+    return resolved
+
+
+@dataclass
+class EnvConfig:
+    """The ``env`` config group: model parameters and numerical settings."""
+
+    params: ModelParams = field(default_factory=ModelParams)
+    dtype: str = "float32"
+    device: str = "cpu"
+    max_reported_incidents: int = 8
+
+    def __post_init__(self) -> None:
+        torch_dtype(self.dtype)
+        self.params.check_stable()  # an explosive process: say so before simulating
+        if isinstance(self.max_reported_incidents, bool) or self.max_reported_incidents < 1:
+            raise ValueError(
+                f"env.max_reported_incidents={self.max_reported_incidents!r} is out of range; "
+                "allowed: integers >= 1"
+            )
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What every environment of a run shares.
+
+    Args:
+        params: the model parameters.
+        dtype: float32 or float64 (a torch dtype or its name).
+        device: torch device of the simulation.
+        max_reported_incidents: padded length of the per-channel incident report.
+        recommender: the nominal recommender of ``params`` (solved or loaded from its cache
+            when None).
+
+    Examples:
+        >>> spec = EnvSpec(ModelParams(excitation_scale=1.5))
+        >>> env = make_env(spec, 8, "split", seed=0)
+        >>> env.reset()["observation"].shape
+        torch.Size([8, 46])
+    """
+
+    params: ModelParams = field(default_factory=ModelParams)
+    dtype: torch.dtype = torch.float32
+    device: str = "cpu"
+    max_reported_incidents: int = 8
+    recommender: NominalRecommender | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dtype", torch_dtype(self.dtype, "dtype"))
+        if self.recommender is None:
+            object.__setattr__(self, "recommender", NominalRecommender(self.params))
+
+    @classmethod
+    def from_config(cls, cfg, recommender: NominalRecommender | None = None) -> EnvSpec:
+        """The spec of a composed ``env`` config (an :class:`EnvConfig` or its DictConfig)."""
+        params = cfg.params if isinstance(cfg.params, ModelParams) else ModelParams(**cfg.params)
+        return cls(params, torch_dtype(cfg.dtype), str(cfg.device), int(cfg.max_reported_incidents),
+                   recommender)
+
+
+def make_env(
+    spec: EnvSpec,
+    batch_size: int,
+    initial_regime: int | str | torch.Tensor,
+    *,
+    filters: bool = True,
+    path_ids: torch.Tensor | None = None,
+    seed: int = 0,
+) -> TransformedEnv:
+    """The simulator with the filter bank (zero when ``filters`` is False) and the policy
+    observation."""
+    base = TurbulentOversightEnv(
+        spec.params,
+        batch_size=batch_size,
+        initial_regime=initial_regime,
+        path_ids=path_ids,
+        seed=seed,
+        dtype=spec.dtype,
+        device=spec.device,
+        recommender=spec.recommender,
+        max_reported_incidents=spec.max_reported_incidents,
+    )
+    transforms = Compose(
+        HawkesFilterBank(spec.params.filter_rates, enabled=filters), PolicyObservation()
+    )
+    return TransformedEnv(base, transforms)

@@ -1,0 +1,66 @@
+"""Builds everything a training run needs from its validated settings: the environment, the
+learner, the collector, the development evaluator, the logger and the trainer."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from oversight_rl.algorithms import make_learner
+from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.training.collector import RolloutCollector
+from oversight_rl.training.config import TrainSettings, control_high
+from oversight_rl.training.loggers import MetricLogger
+from oversight_rl.training.loop import Trainer
+
+
+def build(
+    cfg: DictConfig, settings: TrainSettings, run_dir: Path, resume_step: int | None
+) -> tuple[Trainer, EnvSpec]:
+    """The trainer of a run (and the env spec that the final report reuses)."""
+    spec = EnvSpec.from_config(settings.env)
+    params = spec.params
+    torch.manual_seed(settings.seed)
+    env = make_env(spec, settings.collector.envs, "split", filters=settings.algo.filters,
+                   seed=settings.seed)
+    observation_dim = int(env.observation_spec["observation"].shape[-1])
+    learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params))
+    collector = RolloutCollector(
+        env,
+        learner.collection_policy,
+        settings.collector.decisions_per_rollout,
+        learner.rollout_keys,
+    )
+    dev = Evaluator(
+        spec,
+        paths=settings.eval.dev_paths,
+        seed=settings.eval.dev_seed,
+        starts=list(settings.eval.starts),
+        filters=learner.filters,
+        progress=False,
+    )
+    config = OmegaConf.to_container(cfg, resolve=True)
+    logger = MetricLogger(
+        run_dir, settings.logger, f"{settings.algo.name}_{run_dir.name}", config, resume_step
+    )
+    header = {
+        "config": config,
+        "observation_dim": observation_dim,
+        "control_high": list(control_high(params)),
+    }
+    trainer = Trainer(
+        learner,
+        collector,
+        dev,
+        logger,
+        run_dir,
+        settings.collector.rollouts,
+        settings.eval.dev_interval,
+        settings.checkpoint_every_rollouts,
+        header,
+        settings.progress,
+    )
+    return trainer, spec
