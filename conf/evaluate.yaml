@@ -13,7 +13,8 @@ hydra:
   job:
     chdir: false
   run:
-    dir: outputs/evaluate/${hydra:runtime.choices.policy}/${now:%Y-%m-%d_%H-%M-%S}
+    # named after the evaluated policy: outputs/evaluate/checkpoint/<date> for checkpoint=...
+    dir: outputs/evaluate/${oversight_rl.evaluated_name:${checkpoint},${hydra:runtime.choices.policy}}/${now:%Y-%m-%d_%H-%M-%S}
   sweep:
     dir: outputs/multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

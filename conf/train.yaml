@@ -23,8 +23,11 @@ threads: 1                      # torch intra-op threads (null: torch's default)
 hydra:
   job:
     chdir: false
+  # resume=<run> writes into that run's folder (this attempt's composed config and overrides
+  # go to <run>/.hydra/resume-<date>/; the log appends to <run>/train.log)
+  output_subdir: ${oversight_rl.resume_subdir:${resume},${now:%Y-%m-%d_%H-%M-%S}}
   run:
-    dir: outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${oversight_rl.resume_folder:${resume},outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
     dir: outputs/multirun/train/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

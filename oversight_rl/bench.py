@@ -38,6 +38,7 @@ from torchrl.envs.utils import step_mdp
 
 from oversight_rl.analysis.baselines import PureAIPolicy
 from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.cli import entry_point
 from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
 from oversight_rl.physics.params import ModelParams
@@ -380,6 +381,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
     return result
 
 
+@entry_point
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="python -m oversight_rl.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)

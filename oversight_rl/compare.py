@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 from pathlib import Path
 
 from oversight_rl.analysis import report
+from oversight_rl.cli import entry_point
 from oversight_rl.run_folder import read_summary
+
+log = logging.getLogger(__name__)
 
 
 def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
@@ -36,14 +40,17 @@ def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
     return results, paths
 
 
+@entry_point
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="+", type=Path, help="run folders with summary.json")
-    parser.add_argument("--out", type=Path, default=Path("outputs/comparison"))
+    parser.add_argument("--out", type=Path, default=Path("outputs/comparison"),
+                        help="output folder (default: outputs/comparison)")
     args = parser.parse_args(argv)
     results, paths = collect(args.folders)
     if len(paths) > 1:
         raise SystemExit(f"the runs were evaluated on different numbers of paths: {sorted(paths)}")
+    log.info("compare: writing to %s", args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     table = "\n".join([
         "# Method comparison", "",
@@ -53,8 +60,8 @@ def main(argv: list[str] | None = None) -> None:
     ])
     (args.out / "table.md").write_text(table)
     report.plot_method_comparison(results, args.out / "method_comparison.png")
-    print(table)
-    print(f"wrote {args.out / 'table.md'} and {args.out / 'method_comparison.png'}")
+    log.info("%s", table)
+    log.info("wrote %s and %s", args.out / "table.md", args.out / "method_comparison.png")
 
 
 if __name__ == "__main__":

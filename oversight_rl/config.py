@@ -11,14 +11,50 @@ object with ``OmegaConf.to_object``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from hydra.core.config_store import ConfigStore
+from omegaconf import OmegaConf
 
 from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.envs.factory import EnvConfig
 
 
+def resume_folder(resume: str | None, fresh: str) -> str:
+    """Hydra's run folder: a resumed run's own folder (``resume`` is a run folder or one of its
+    checkpoint files), else ``fresh``."""
+    if not resume:
+        return fresh
+    path = Path(resume)
+    if path.suffix == ".pt" and path.parent.name == "checkpoints":
+        path = path.parent.parent
+    return str(path)
+
+
+def resume_subdir(resume: str | None, stamp: str) -> str:
+    """Hydra's output subfolder: ``.hydra``, or ``.hydra/resume-<stamp>`` for a resumed run (so
+    that the composed config of the run's start stays as it was)."""
+    return f".hydra/resume-{stamp}" if resume else ".hydra"
+
+
+def evaluated_name(checkpoint: str | None, policy: str) -> str:
+    """The folder name of an evaluation: ``checkpoint`` for a trained policy, else the policy."""
+    return "checkpoint" if checkpoint else policy
+
+
+RESOLVERS = {
+    "oversight_rl.resume_folder": resume_folder,
+    "oversight_rl.resume_subdir": resume_subdir,
+    "oversight_rl.evaluated_name": evaluated_name,
+}
+
+
 def register_configs() -> None:
-    """Register the schemas of every group of ``train``, ``evaluate`` and ``solve``."""
+    """Register the schemas of every group of ``train``, ``evaluate`` and ``solve``, and the
+    resolvers their run folders use."""
+    for name, resolver in RESOLVERS.items():
+        if not OmegaConf.has_resolver(name):
+            OmegaConf.register_new_resolver(name, resolver)
     from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
     from oversight_rl.training.config import training_schemas
 

@@ -11,6 +11,7 @@ and ``run_info.json`` (seed, versions, commit, wall time); ``.hydra/`` holds the
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -23,10 +24,12 @@ from omegaconf import DictConfig
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.stats import format_table
 from oversight_rl.checks import check_range, structured
+from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.run_folder import (
     InvalidRunError,
+    announce,
     run_metadata,
     run_status,
     status_line,
@@ -35,6 +38,7 @@ from oversight_rl.run_folder import (
 )
 
 register_configs()
+log = logging.getLogger(__name__)
 
 
 def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
@@ -51,6 +55,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
         policy = load_policy(cfg.checkpoint)
     else:
         policy = instantiate(cfg.policy)
+    announce(run_dir, f"evaluate {policy!r}")
     evaluator = Evaluator(
         spec,
         paths=settings.paths,
@@ -64,20 +69,21 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     wall = time.perf_counter() - start
     status = run_status(summary, settings.max_invalid_fraction)
     table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
-    print(f"\n{policy!r}: {settings.paths} common-noise paths per start, seed {settings.seed}\n")
-    print(format_table({s: v for s, v in summary.items()}))
+    log.info("%r: %d common-noise paths per start, seed %d\n%s", policy, settings.paths,
+             settings.seed, format_table({s: v for s, v in summary.items()}))
     run_dir.mkdir(parents=True, exist_ok=True)
     write_summary(run_dir, summary, status)
     (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
     write_json(run_dir / "run_info.json",
                run_metadata(settings.seed, wall_time_s=wall, status=status))
-    print(f"\nwrote {run_dir / 'summary.json'} ({wall:.1f} s)")
+    log.info("wrote %s (%.1f s)", run_dir / "summary.json", wall)
     if not status["valid"]:
         raise InvalidRunError(f"{run_dir}: {status_line(status)}")
     return summary
 
 
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="evaluate")
+@entry_point
 def main(cfg: DictConfig) -> None:
     evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import math
 import platform
 import subprocess
@@ -117,3 +118,32 @@ def run_metadata(seed: int, **extra) -> dict:
         "machine": {"platform": platform.platform(), "threads": torch.get_num_threads()},
         **extra,
     }
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C, after the run recorded where it stopped; the message is the one line to show."""
+
+
+log = logging.getLogger(__name__)
+_announced: list[Path] = []
+
+
+def announce(run_dir: Path | str, what: str) -> Path:
+    """Log where the run writes, once its settings are validated (its start).
+
+    A failure before this call is a start-up failure: the command line removes the empty run
+    folder Hydra created (:func:`oversight_rl.cli.remove_startup_leftovers`).
+    """
+    run_dir = Path(run_dir)
+    _announced[:] = [run_dir]
+    log.info("%s: writing to the run folder %s", what, run_dir)
+    return run_dir
+
+
+def announced() -> Path | None:
+    """The run folder announced by the current run, None before :func:`announce`."""
+    return _announced[0] if _announced else None
+
+
+def reset_announcement() -> None:
+    _announced.clear()

@@ -22,6 +22,7 @@ re-evaluates one with ``python -m oversight_rl.evaluate policy=dgm policy.run_di
 from __future__ import annotations
 
 import csv
+import logging
 import time
 from pathlib import Path
 
@@ -33,6 +34,7 @@ from omegaconf import DictConfig
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.stats import format_table
 from oversight_rl.checks import structured
+from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.dgm.checkpoint import (
     CHECKPOINT_NAME,
@@ -51,6 +53,7 @@ from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.run_folder import (
     InvalidRunError,
+    announce,
     run_metadata,
     run_status,
     status_line,
@@ -59,6 +62,7 @@ from oversight_rl.run_folder import (
 )
 
 register_configs()
+log = logging.getLogger(__name__)
 
 
 def network_values(hjb: BenchmarkHJB, values, starts) -> dict[str, float]:
@@ -116,6 +120,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     if not starts:
         raise ValueError(f"eval.starts={list(cfg.eval.starts)} has none of the starts of "
                          f"{bench.name}: {list(hjb.starts)}")
+    announce(run_dir, f"solve {bench.name}")
     spec = NetworkSpec(bench.name, int(bench.width), int(bench.depth), float(bench.offset))
     with torch.random.fork_rng():
         torch.manual_seed(train_cfg.seed)
@@ -177,23 +182,25 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     write_json(run_dir / "benchmark.json", report)
     write_json(run_dir / "run_info.json", info)
     _print_report(report)
-    print(f"\nwrote {run_dir} ({wall:.1f} s)")
+    log.info("wrote %s (%.1f s)", run_dir, wall)
     if not status["valid"]:
         raise InvalidRunError(f"{run_dir}: {status_line(status)}")
     return report
 
 
 def _print_report(report: dict) -> None:
-    print(f"\n{report['label']}: selected update {report['selected_update']} of "
-          f"{report['updates']}, {report['seconds_per_update'] * 1e3:.1f} ms per update")
+    lines = [(f"{report['label']}: selected update {report['selected_update']} of "
+              f"{report['updates']}, {report['seconds_per_update'] * 1e3:.1f} ms per update")]
     for start, v in report["value"].items():
-        print(f"  {start}: Monte Carlo {v['mean']:.4f} [{v['ci_low']:.4f}, {v['ci_high']:.4f}]"
-              f"  network V(0) {report['network_value'][start]:.4f}")
+        lines.append(f"  {start}: Monte Carlo {v['mean']:.4f} [{v['ci_low']:.4f}, "
+                     f"{v['ci_high']:.4f}]  network V(0) {report['network_value'][start]:.4f}")
     for regime, rmse in report["residual_rmse"].items():
-        print(f"  held-out residual RMSE ({regime}): {rmse:.4f}")
+        lines.append(f"  held-out residual RMSE ({regime}): {rmse:.4f}")
+    log.info("\n".join(lines))
 
 
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="solve")
+@entry_point
 def main(cfg: DictConfig) -> None:
     solve(cfg, Path(HydraConfig.get().runtime.output_dir))
 

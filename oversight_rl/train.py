@@ -7,7 +7,8 @@
     python -m oversight_rl.train resume=outputs/train/hawkes_ppo/<date>   # continue a run
 
 The run folder is Hydra's output directory (or the resumed run's folder); what it receives is
-listed in :mod:`oversight_rl.training.run`.
+listed in :mod:`oversight_rl.training.run`. Ctrl-C stops with one line saying where and how to
+resume (exit code 130); see :mod:`oversight_rl.cli` for errors.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.training.run import train
 
@@ -25,6 +27,7 @@ register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="train")
+@entry_point
 def main(cfg: DictConfig) -> None:
     train(cfg, Path(HydraConfig.get().runtime.output_dir))
 

@@ -13,8 +13,9 @@ from helpers import Z_TEST, assert_mean_close
 from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
 from oversight_rl.dgm.hjb import PureHumanHJB
 from oversight_rl.dgm.network import DGMNet, DGMValue
-from oversight_rl.dgm.train import TrainConfig, lr_factor, train
+from oversight_rl.dgm.train import TrainConfig, train
 from oversight_rl.physics.params import ModelParams
+from oversight_rl.training.schedule import cosine_factor
 
 F64 = torch.float64
 
@@ -70,7 +71,7 @@ def test_network_rejects_bad_shapes():
 
 def test_schedule_and_curriculum_are_the_spec_formulas():
     for n in (0, 1234, 3000, 6000):
-        assert lr_factor(n, 6000) == pytest.approx(0.1 + 0.45 * (1 + math.cos(math.pi * n / 6000)))
+        assert cosine_factor(n, 0, 6000, 0.1) == pytest.approx(0.1 + 0.45 * (1 + math.cos(math.pi * n / 6000)))
     sampler = CollocationSampler(ModelParams(), torch.tensor([0.25]))
     for n in (0, 700, 2099, 2100, 5000):
         assert sampler.horizon(n, 6000) == pytest.approx(min(8.0, 0.5 + 7.5 * n / 2100))

@@ -177,6 +177,37 @@ def test_out_of_box_action_raises(make_env):
             env.step(td)
 
 
+def test_bool_and_integer_actions_are_refused_naming_the_dtype(make_env):
+    env = make_env(batch_size=2)
+    td = env.reset()
+    for dtype in (torch.bool, torch.int64, torch.int32):
+        td["action"] = torch.zeros(2, 3, dtype=dtype)
+        with pytest.raises(TypeError, match=rf"dtype {dtype}.*floating-point"):
+            env.step(td)
+    td["action"] = torch.zeros(2, 3, dtype=torch.float32)  # another floating dtype is cast
+    assert env.step(td)["next", "reward"].dtype == env.dtype
+
+
+def test_an_action_that_requires_grad_is_detached(make_env):
+    env = make_env(batch_size=2)
+    td = env.reset()
+    action = constant_action(2, 0.5, 0.5, 0.1).requires_grad_()
+    td["action"] = action
+    out = env.step(td)
+    assert not out["next", "reward"].requires_grad
+    reference = make_env(batch_size=2)
+    ref = reference.reset().set("action", constant_action(2, 0.5, 0.5, 0.1))
+    torch.testing.assert_close(out["next", "reward"], reference.step(ref)["next", "reward"])
+
+
+def test_out_of_box_message_shows_the_excess(make_env):
+    env = make_env(batch_size=1, dtype=torch.float32)
+    td = env.reset()
+    td["action"] = torch.tensor([[0.5, 1.0000001, 0.0]], dtype=torch.float32)
+    with pytest.raises(ValueError, match=r"e\.g\. 1\.0000001"):
+        env.step(td)
+
+
 def test_step_after_horizon_raises(make_env):
     env = make_env(ModelParams(horizon=0.1), batch_size=2)
     td = env.reset().set("action", constant_action(2, 0.5, 0.5, 0.0))

@@ -174,8 +174,10 @@ def test_episode_terminates_at_the_horizon(recommender):
         assert isinstance(info["invalid"], bool) and info["intensity"].shape == (2,)
     assert obs[0] == pytest.approx(SMALL.horizon)
     assert info["reward_components"]["terminal_benefit"] != 0.0
-    with pytest.raises(RuntimeError, match="reached the horizon"):
+    with pytest.raises(gymnasium.error.ResetNeeded, match=r"call reset\(\) after terminated"):
         env.step(actions[0])
+    env.reset()
+    env.step(actions[0])  # a reset makes the env steppable again
 
 
 def test_same_seed_same_path_and_reset_continues(recommender):

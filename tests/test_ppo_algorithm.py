@@ -10,10 +10,11 @@ import torch
 from tensordict import TensorDict
 
 from oversight_rl.algorithms import make_learner
-from oversight_rl.algorithms.ppo import PPO, PPOConfig, lr_factor
+from oversight_rl.algorithms.ppo import PPO, PPOConfig
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.training.collector import RolloutCollector
+from oversight_rl.training.schedule import cosine_factor
 
 HIGH = (1.0, 1.0, 4.0)
 GAUSS = 0.5 * math.log(2 * math.pi * math.e)
@@ -139,12 +140,12 @@ def test_critic_loss_is_half_the_squared_error():
 
 def test_learning_rate_schedule_and_its_application():
     start, end = 3_932_160, 11_796_480
-    assert lr_factor(0, start, end, 0.1) == 1.0
-    assert lr_factor(start, start, end, 0.1) == 1.0
-    assert lr_factor((start + end) // 2, start, end, 0.1) == pytest.approx(0.55, abs=1e-12)
-    assert lr_factor(end, start, end, 0.1) == 0.1 and lr_factor(15_728_640, start, end, 0.1) == 0.1
+    assert cosine_factor(0, start, end, 0.1) == 1.0
+    assert cosine_factor(start, start, end, 0.1) == 1.0
+    assert cosine_factor((start + end) // 2, start, end, 0.1) == pytest.approx(0.55, abs=1e-12)
+    assert cosine_factor(end, start, end, 0.1) == 0.1 and cosine_factor(15_728_640, start, end, 0.1) == 0.1
     quarter = start + (end - start) // 4
-    assert lr_factor(quarter, start, end, 0.1) == pytest.approx(
+    assert cosine_factor(quarter, start, end, 0.1) == pytest.approx(
         0.1 + 0.45 * (1 + math.cos(math.pi / 4))
     )
     ppo = PPO(PPOConfig(), ModelConfig(), 46, HIGH)

@@ -1,4 +1,4 @@
-# also TensorBoard event files in <run>/tensorboard (needs: pip install tensorboard)
+# also TensorBoard event files in <run>/tensorboard (needs: pip install -e '.[tensorboard]')
 defaults:
   - logger_schema
   - _self_

@@ -11,7 +11,8 @@ Per rollout ``[envs, decisions]``:
 4. ``epochs`` passes of shuffled minibatches through :class:`~torchrl.objectives.ClipPPOLoss`
    (clip 0.2, entropy 0.003 on the closed-form latent Gaussian entropy, value loss
    ``0.5 (V - R)^2``), with separate Adam optimisers and gradient-norm caps for actor and critic,
-   learning rates multiplied by :func:`lr_factor`.
+   learning rates multiplied by ``c(n)``
+   (:func:`~oversight_rl.training.schedule.cosine_factor`).
 
 ``filters=False`` is the unfiltered PPO: the same learner on an environment whose filter bank is
 disabled (the 40 filter inputs stay zero).
@@ -19,7 +20,6 @@ disabled (the 40 filter inputs stay zero).
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,6 +35,7 @@ from oversight_rl.models.actor_critic import (
     make_actor,
     make_critic,
 )
+from oversight_rl.training.schedule import cosine_factor
 
 TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
 LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
@@ -103,24 +104,6 @@ def check_ppo_config(cfg: PPOConfig) -> None:
     check_range("algo.lr_decay_start", cfg.lr_decay_start, 0)
     check_range("algo.lr_decay_end", cfg.lr_decay_end, cfg.lr_decay_start, low_open=True)
     check_range("algo.lr_final_factor", cfg.lr_final_factor, 0.0, 1.0, low_open=True)
-
-
-def lr_factor(n: int, start: int, end: int, final: float) -> float:
-    """The learning-rate multiplier ``c(n)`` after ``n`` transitions.
-
-    ``c = 1`` for ``n <= start``,
-    ``final + (1 - final) (1 + cos(pi (n - start) / (end - start))) / 2``
-    in between, ``final`` for ``n >= end``.
-
-    Examples:
-        >>> [round(lr_factor(n, 100, 300, 0.1), 12) for n in (0, 200, 400)]
-        [1.0, 0.55, 0.1]
-    """
-    if n <= start:
-        return 1.0
-    if n >= end:
-        return float(final)
-    return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * (n - start) / (end - start)))
 
 
 class PPO:
@@ -212,7 +195,7 @@ class PPO:
     def set_learning_rates(self, transitions: int) -> float:
         """Set both optimisers' learning rates for position ``transitions``; returns ``c(n)``."""
         c = self.config
-        factor = lr_factor(transitions, c.lr_decay_start, c.lr_decay_end, c.lr_final_factor)
+        factor = cosine_factor(transitions, c.lr_decay_start, c.lr_decay_end, c.lr_final_factor)
         for optim, base in ((self.actor_optim, c.actor_lr), (self.critic_optim, c.critic_lr)):
             for group in optim.param_groups:
                 group["lr"] = base * factor

@@ -19,6 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib
+import matplotlib.lines
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -35,7 +36,7 @@ START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}
 COMPARISON = (
     ("objective", "objective"),
     ("volatility", "mean path volatility"),
-    ("terminal_quality", "mean X_T"),
+    ("terminal_quality", "mean $X_T$"),
 )
 
 
@@ -73,15 +74,19 @@ def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> P
     methods = list(results)
     x = np.arange(len(methods))
     fig, axes = plt.subplots(1, len(COMPARISON), figsize=(4.2 * len(COMPARISON), 3.6))
+    starts = list(STARTS)
     for ax, (key, title) in zip(axes, COMPARISON):
-        for j, start in enumerate(STARTS):
-            offset = (j - 0.5) * 0.28
+        for j, start in enumerate(starts):
             rows = [
                 (i, results[m][start][key]) for i, m in enumerate(methods) if start in results[m]
             ]
             if not rows:
                 continue
-            idx = np.array([i for i, _ in rows]) + offset
+            # side by side when a method has both starts; centred on its tick when it has one
+            idx = np.array([
+                i + ((j - 0.5) * 0.28 if all(s in results[methods[i]] for s in starts) else 0.0)
+                for i, _ in rows
+            ])
             mean = np.array([s["mean"] for _, s in rows], dtype=float)
             low = np.array(
                 [s["ci_low"] if s["ci_low"] is not None else np.nan for _, s in rows], dtype=float
@@ -193,27 +198,31 @@ def plot_path(traces: dict[str, np.ndarray], index: int, path: Path, title: str)
     t = tr["t"]
     t_int = t[:-1]  # interval starts
     switch_times = t[1:][tr["switches"] > 0]  # a switch takes effect within that interval
+    # the terminal reward g(X_T) is paid once, at t = T: a marker at the last epoch
+    terminal = float(tr["terminal_reward"][-1])
     panels = [
-        ("project quality X", [(t, tr["quality"], "X", "plot")]),
+        ("project quality $X_t$", [(t, tr["quality"], "$X_t$", "plot")]),
         (
             "rewards",
             [
                 (t, tr["cum_running_reward"], "cumulative net running reward", "plot"),
-                (t[-1:], tr["terminal_reward"][-1:], "terminal reward g(X_T)", "marker"),
+                (t[-1:], np.array([terminal]),
+                 f"terminal reward $g(X_T)$ = {terminal:.3g} at $t = T$", "marker"),
             ],
         ),
         (
             "incident intensities",
             [
-                (t, tr["intensity_state"], "lambda^S", "plot"),
-                (t, tr["intensity_action"], "lambda^A", "plot"),
+                (t, tr["intensity_state"], r"$\lambda^S$ (state)", "plot"),
+                (t, tr["intensity_action"], r"$\lambda^A$ (action)", "plot"),
             ],
         ),
-        ("quadratic variation [X]", [(t, tr["qv"], "[X]", "plot")]),
-        ("regime (0 Human, 1 AI)", [(t, tr["regime_epoch"], "I", "step")]),
-        ("switching intensity nu", [(t_int, tr["switch_rate"], "nu", "step")]),
-        ("action (human a or implemented AI action)", [(t_int, tr["action"], "action", "step")]),
-        ("effort (human e, AI-mode safeguard)", [(t_int, tr["effort"], "effort", "step")]),
+        ("quadratic variation $[X]_t$", [(t, tr["qv"], "$[X]_t$", "plot")]),
+        ("regime $I_t$ (0 Human, 1 AI)", [(t, tr["regime_epoch"], "$I_t$", "step")]),
+        (r"switching intensity $\nu$", [(t_int, tr["switch_rate"], r"$\nu$", "step")]),
+        ("action (human $a$ or implemented AI action)",
+         [(t_int, tr["action"], "action", "step")]),
+        ("effort (human $e$, AI-mode safeguard)", [(t_int, tr["effort"], "effort", "step")]),
     ]
     fig, axes = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
     for ax, (name, curves) in zip(axes.flat, panels):
@@ -221,7 +230,7 @@ def plot_path(traces: dict[str, np.ndarray], index: int, path: Path, title: str)
             if kind == "step":
                 ax.step(x, y, where="post", label=label)
             elif kind == "marker":
-                ax.plot(x, y, "o", label=label)
+                ax.plot(x, y, "*", markersize=12, color="C3", label=label)
             else:
                 ax.plot(x, y, label=label)
         for s in switch_times:
@@ -231,9 +240,12 @@ def plot_path(traces: dict[str, np.ndarray], index: int, path: Path, title: str)
         if len(curves) > 1:
             ax.legend(fontsize=8)
     for ax in axes[-1]:
-        ax.set_xlabel("t")
+        ax.set_xlabel("$t$")
+    switch = matplotlib.lines.Line2D([], [], color="k", linestyle="--", linewidth=0.8, alpha=0.6)
+    label = f"switch of regime ({len(switch_times)} on this path)"
+    fig.legend([switch], [label], loc="upper right", fontsize=9, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     return _save(fig, path)
 
 

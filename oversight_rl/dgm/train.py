@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 from oversight_rl.checks import check_range
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.hjb import REGIME_NAMES, BenchmarkHJB, StatePoints
+from oversight_rl.training.schedule import cosine_factor
 
 DevCallback = Callable[[], dict[str, float]]  # -> {start: mean objective on the dev paths}
 
@@ -77,17 +78,6 @@ class TrainResult:
         return self.train_seconds / max(len(self.curve), 1)
 
 
-def lr_factor(update: int, updates: int, floor: float = 0.1) -> float:
-    """``floor + (1 - floor) (1 + cos(pi n / N)) / 2``; the spec's
-    ``0.1 + 0.45 (1 + cos(pi n / 6000))`` at ``floor = 0.1``, ``N = 6000``.
-
-    Examples:
-        >>> lr_factor(0, 6000), lr_factor(6000, 6000)
-        (1.0, 0.1)
-    """
-    return floor + (1.0 - floor) * 0.5 * (1.0 + math.cos(math.pi * update / updates))
-
-
 def train(
     hjb: BenchmarkHJB,
     values: torch.nn.ModuleList,
@@ -113,7 +103,7 @@ def train(
     generator = torch.Generator().manual_seed(int(config.seed))
     optimiser = torch.optim.Adam(values.parameters(), lr=config.learning_rate)
     schedule = torch.optim.lr_scheduler.LambdaLR(
-        optimiser, lambda n: lr_factor(n, config.updates, config.lr_floor)
+        optimiser, lambda n: cosine_factor(n, 0, config.updates, config.lr_floor)
     )
     result = TrainResult()
     best_state = None

@@ -192,6 +192,7 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         self.observation_space = _observation_box(self._env, self.params)
         self.action_space = _action_box(self._env)
         self._td: TensorDictBase | None = None
+        self._ended = False
         self._seeded = False
 
     def reset(
@@ -213,20 +214,28 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             regime = initial_regimes(options["initial_regime"], 1).to(self._env.device)
             request.set("initial_regime", regime[:, None])
         self._td = self._env.reset(request)
+        self._ended = False
         return _numpy(self._td.get("observation"))[0], _path_info(_info(self._td), 0)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Advances one decision interval under the physical control ``(a, e, nu)``."""
         if self._td is None:
             raise gymnasium.error.ResetNeeded("call reset() before step()")
+        if self._ended:
+            raise gymnasium.error.ResetNeeded(
+                "the episode has ended (terminated or truncated): call reset() after "
+                "terminated/truncated before the next step()"
+            )
         self._td.set("action", _action_tensor(self._env, action, (3,)))
         nxt = self._env.step(self._td).get("next")
         self._td = step_mdp(self._td)
+        terminated, truncated = bool(nxt.get("terminated")), bool(nxt.get("truncated"))
+        self._ended = terminated or truncated
         return (
             _numpy(nxt.get("observation"))[0],
             float(nxt.get("reward")),
-            bool(nxt.get("terminated")),
-            bool(nxt.get("truncated")),
+            terminated,
+            truncated,
             _path_info(_info(nxt), 0),
         )
 

@@ -24,7 +24,8 @@ class TurbulentOversightEnv(EnvBase):
     Every path steps in vectorised tensor operations; one ``step`` is one decision interval of
     ``decision_interval`` (five microsteps at baseline). The action is the physical control
     ``(a, e, nu)`` in ``[0, action_max] x [0, effort_max] x [0, switch_rate_max]``; an action
-    outside that box raises ``ValueError``.
+    outside that box raises ``ValueError``, a bool or integer action ``TypeError`` (floating
+    actions of another dtype are cast; one that requires a gradient is detached).
 
     Observation keys (public): ``t``, ``quality`` (X), ``regime`` (0 Human, 1 AI),
     ``initial_regime`` (the path's assigned start, also a state entry that a reset reads),
@@ -190,13 +191,27 @@ class TurbulentOversightEnv(EnvBase):
                 "TurbulentOversightEnv.step called on paths that reached the horizon; "
                 "reset them first (the '_reset' mask, or step_and_maybe_reset)"
             )
-        action = tensordict.get("action").to(self.dtype)
-        self._check_action(action)
+        action = self._check_action(tensordict.get("action"))
         self._state, outcome = self.sim.advance(state, action)
         return self._observation(self._state, outcome)
 
     # ------------------------------------------------------------------ helpers
-    def _check_action(self, action: torch.Tensor) -> None:
+    def _check_action(self, action: torch.Tensor) -> torch.Tensor:
+        """The action as the simulator takes it, or an error naming what is wrong with it.
+
+        Only floating-point actions are accepted (a bool or integer tensor is refused with its
+        dtype named, never cast: ``(a, e, nu)`` are real numbers); another floating dtype is
+        cast to the env's. An action that requires a gradient is detached (the simulator is not
+        differentiable). Values outside the action box raise ``ValueError``.
+        """
+        if not torch.is_tensor(action):
+            raise TypeError(f"action must be a torch tensor of (a, e, nu), got {type(action).__name__}")
+        if not action.dtype.is_floating_point:
+            raise TypeError(
+                f"action has dtype {action.dtype}; allowed: a floating-point tensor "
+                f"(the env's dtype is {self.dtype}) of the physical controls (a, e, nu)"
+            )
+        action = action.detach().to(self.dtype)
         spec = self.action_spec
         bad = ~torch.isfinite(action) | (action < spec.space.low) | (action > spec.space.high)
         if bool(bad.any()):
@@ -205,9 +220,10 @@ class TurbulentOversightEnv(EnvBase):
             values = action[..., column][bad[..., column]]
             raise ValueError(
                 f"action component {column} ({ACTION_FIELDS[column]}) out of its box "
-                f"[{lo:g}, {hi:g}] on {int(bad[..., column].sum())} path(s), e.g. "
-                f"{float(values[0]):g}; the env does not clip actions"
+                f"[{lo:.9g}, {hi:.9g}] on {int(bad[..., column].sum())} path(s), e.g. "
+                f"{float(values[0])!r}; the env does not clip actions"
             )
+        return action
 
     def _observation(self, state: SimState, outcome) -> TensorDictBase:
         n, dtype, sim = self.batch_size, self.dtype, self.sim

@@ -62,5 +62,7 @@ def build(
         settings.checkpoint_every_rollouts,
         header,
         settings.progress,
+        final_paths=settings.eval.paths,
+        final_benchmarks=len(settings.report.benchmarks),
     )
     return trainer, spec

@@ -10,6 +10,7 @@ logger of that backend.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import math
 import os
 import uuid
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 BACKENDS = ("csv", "wandb", "tensorboard")
+TENSORBOARD_INSTALL = "pip install -e '.[tensorboard]'"  # or: pip install tensorboard
 WANDB_MODES = ("offline", "online", "disabled")
 
 
@@ -39,6 +41,15 @@ class LoggerConfig:
             )
         if self.mode not in WANDB_MODES:
             raise ValueError(f"logger.mode={self.mode!r} is unknown; allowed: {list(WANDB_MODES)}")
+        if self.backend == "tensorboard" and importlib.util.find_spec("tensorboard") is None:
+            raise ValueError(_tensorboard_missing())
+
+
+def _tensorboard_missing() -> str:
+    return (
+        "logger=tensorboard needs the tensorboard package, which is not installed; install it "
+        f"with: {TENSORBOARD_INSTALL}"
+    )
 
 
 class CSVMetrics:
@@ -168,9 +179,7 @@ def _make_backend(run_dir: Path, cfg: LoggerConfig, name: str):
     try:
         from torch.utils.tensorboard import SummaryWriter  # noqa: F401
     except ImportError as err:
-        raise ImportError(
-            "logger=tensorboard needs the tensorboard package: pip install tensorboard"
-        ) from err
+        raise ValueError(_tensorboard_missing()) from err
     from torchrl.record.loggers.tensorboard import TensorboardLogger
 
     return TensorboardLogger(exp_name=name, log_dir=str(run_dir / "tensorboard"))

@@ -7,12 +7,22 @@ best equal-weight mean of the start values. After every ``checkpoint_every_rollo
 it writes a resumable checkpoint, so that a run stopped after rollout ``k`` and resumed is
 identical, bit for bit, to an uninterrupted one (the development evaluation runs under
 ``torch.random.fork_rng``, so it never moves the training RNG). A progress bar shows
-transitions, rate, ETA and the latest development value; metrics go to the run's logger under
-``train/``, ``eval/`` and ``time/``.
+transitions, rate, the latest development value and an ETA (:func:`eta_seconds`) that counts
+the remaining rollouts, the remaining development evaluations and the final evaluation; metrics
+go to the run's logger under ``train/``, ``eval/`` and ``time/``.
+
+Ctrl-C during training (an :class:`InterruptGuard` installed by the caller) lets the current
+rollout finish, runs what is due after it (development evaluation, checkpoint), writes
+``last.pt`` there and stops with ``TrainResult.interrupted``: a resumable point. A second Ctrl-C,
+or one during a development evaluation that no earlier Ctrl-C made necessary, raises
+``KeyboardInterrupt`` at once; the run then resumes from its last checkpoint.
 """
 
 from __future__ import annotations
 
+import logging
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,6 +38,96 @@ from oversight_rl.training.collector import RolloutCollector
 from oversight_rl.training.loggers import MetricLogger
 
 TIMERS = ("simulation", "policy", "update", "dev_eval", "checkpoint")
+FINAL_BENCHMARK_FACTOR = 0.5  # a benchmark of the final report costs about half the policy's
+log = logging.getLogger(__name__)
+
+
+def remaining_dev_evals(
+    transitions: int, next_dev: int, interval: int, total: int, rollout_size: int
+) -> int:
+    """How many development evaluations the loop still runs: one whenever a rollout reaches
+    ``next_dev`` (which then moves on by whole intervals) and one after the last rollout.
+
+    Examples:
+        >>> remaining_dev_evals(0, 1024, 1024, 2048, 512)
+        2
+        >>> remaining_dev_evals(1536, 2048, 1024, 2048, 512)
+        1
+        >>> remaining_dev_evals(0, 10_000, 10_000, 2048, 512)
+        1
+    """
+    count = 0
+    while transitions < total:
+        transitions += rollout_size
+        if transitions >= next_dev or transitions >= total:
+            count += 1
+            while next_dev <= transitions:
+                next_dev += interval
+    return count
+
+
+def final_eval_seconds(
+    dev_eval_seconds: float, paths: int, dev_paths: int, benchmarks: int = 1
+) -> float:
+    """An estimate of the final evaluation: the development evaluation scaled to ``paths`` per
+    start, plus ``FINAL_BENCHMARK_FACTOR`` of that per benchmark.
+
+    >>> final_eval_seconds(10.0, 4096, 1024, benchmarks=1)
+    60.0
+    """
+    return dev_eval_seconds * paths / dev_paths * (1.0 + FINAL_BENCHMARK_FACTOR * benchmarks)
+
+
+def eta_seconds(
+    remaining_transitions: int,
+    seconds_per_transition: float,
+    remaining_dev: int,
+    dev_eval_seconds: float,
+    final_seconds: float,
+) -> float:
+    """The seconds a run still needs: the remaining training transitions at the measured rate,
+    the remaining development evaluations at the measured (or estimated) duration of one, and
+    the final evaluation.
+
+    >>> eta_seconds(1000, 0.01, 2, 5.0, 30.0)
+    50.0
+    """
+    return (
+        max(remaining_transitions, 0) * seconds_per_transition
+        + max(remaining_dev, 0) * dev_eval_seconds
+        + final_seconds
+    )
+
+
+class InterruptGuard:
+    """SIGINT handling for the training loop (a context manager; a no-op off the main thread).
+
+    While ``deferring``, the first Ctrl-C only sets ``requested`` (the loop stops at its next
+    resumable point); otherwise, and at the second Ctrl-C, it raises ``KeyboardInterrupt``.
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.deferring = False
+        self._previous = None
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+        self.deferring = False
+
+    def _handle(self, signum, frame) -> None:
+        if self.deferring and not self.requested:
+            self.requested = True
+            log.info("Ctrl-C: stopping at the end of this rollout (Ctrl-C again to stop now)")
+            return
+        raise KeyboardInterrupt
 
 
 @dataclass
@@ -51,6 +151,7 @@ class TrainResult:
     best_checkpoint: Path
     last_checkpoint: Path
     stopped: bool
+    interrupted: bool = False
 
 
 def dev_value(summary: dict[str, dict]) -> float:
@@ -73,6 +174,8 @@ class Trainer:
         header: entries stored in every checkpoint besides the loop's own (the composed config,
             observation size, control bounds).
         progress: show the progress bar.
+        final_paths: paths per start of the final evaluation (for the ETA).
+        final_benchmarks: benchmark policies the final report evaluates (for the ETA).
     """
 
     def __init__(
@@ -87,6 +190,8 @@ class Trainer:
         checkpoint_every: int = 1,
         header: dict[str, Any] | None = None,
         progress: bool = True,
+        final_paths: int | None = None,
+        final_benchmarks: int = 0,
     ) -> None:
         self.learner, self.collector, self.dev_evaluator, self.logger = (
             learner,
@@ -104,6 +209,10 @@ class Trainer:
         self.state = LoopState(next_dev=self.dev_interval)
         self.best_path = self.run_dir / "checkpoints" / "best.pt"
         self.last_path = self.run_dir / "checkpoints" / "last.pt"
+        self.final_paths, self.final_benchmarks = final_paths, int(final_benchmarks)
+        self.interrupts = InterruptGuard()  # inert unless entered (see train)
+        self.saved_transitions: int | None = None  # transitions of the latest last.pt
+        self._timing = {"train_seconds": 0.0, "train_transitions": 0, "dev_seconds": None}
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, Any]:
@@ -123,12 +232,52 @@ class Trainer:
         loop = dict(checkpoint["loop"])
         self.collector.seconds = dict(loop.pop("collector_seconds"))
         self.state = LoopState(**loop)
+        self.saved_transitions = self.state.transitions
         torch.set_rng_state(checkpoint["rng"]["torch"])
 
     def _save(self, path: Path) -> None:
         t0 = time.perf_counter()
         save_checkpoint(path, self.checkpoint())
         self.state.seconds["checkpoint"] += time.perf_counter() - t0
+        if path == self.last_path:
+            self.saved_transitions = self.state.transitions
+
+    # ------------------------------------------------------------------ progress
+    def eta(self) -> float | None:
+        """Seconds still needed (training, development evaluations, final evaluation), from
+        this session's measured rates; None before the first rollout."""
+        t = self._timing
+        if not t["train_transitions"]:
+            return None
+        per_transition = t["train_seconds"] / t["train_transitions"]
+        size = self.collector.batch_size * self.collector.decisions
+        total = self.rollouts * size
+        dev_seconds = t["dev_seconds"]
+        if dev_seconds is None:  # none yet: the dev paths at the collection rate (no update)
+            s = self.state.seconds
+            collect = (s["simulation"] + s["policy"]) / max(self.state.transitions, 1)
+            dev = self.dev_evaluator
+            dev_seconds = collect * dev.paths * len(dev.starts) * dev.params.decisions_per_episode
+        final = (
+            final_eval_seconds(dev_seconds, self.final_paths, self.dev_evaluator.paths,
+                               self.final_benchmarks)
+            if self.final_paths
+            else 0.0
+        )
+        dev_left = remaining_dev_evals(
+            self.state.transitions, self.state.next_dev, self.dev_interval, total, size
+        )
+        return eta_seconds(total - self.state.transitions, per_transition, dev_left,
+                           dev_seconds, final)
+
+    def _postfix(self, bar) -> None:
+        postfix = {}
+        if self.state.dev_history:
+            postfix["dev"] = f"{self.state.dev_history[-1]['value']:.4g}"
+            postfix["best"] = f"{self.state.best_value:.4g}"
+        eta = self.eta()
+        postfix["eta"] = "?" if eta is None else tqdm.format_interval(eta)
+        bar.set_postfix(postfix, refresh=False)
 
     # ------------------------------------------------------------------ the loop
     def run(self, stop_after: int | None = None) -> TrainResult:
@@ -142,31 +291,49 @@ class Trainer:
             dynamic_ncols=True,
             disable=not self.progress,
             desc="train",
+            # tqdm's own remaining time counts transitions only: the postfix eta= counts all
+            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, {rate_fmt}{postfix}]",
         )
-        if self.state.best_transitions >= 0:
-            bar.set_postfix(
-                dev=f"{self.state.dev_history[-1]['value']:.4g}",
-                best=f"{self.state.best_value:.4g}",
-            )
-        stopped = False
-        while self.state.rollouts < self.rollouts:
-            if stop_after is not None and self.state.rollouts >= stop_after:
-                stopped = True
-                break
-            self._rollout()
-            bar.update(size)
-            last = self.state.rollouts == self.rollouts
-            if self.state.transitions >= self.state.next_dev or last:
-                value = self._develop()
-                bar.set_postfix(dev=f"{value:.4g}", best=f"{self.state.best_value:.4g}")
-            if (
-                last
-                or self.state.rollouts % self.checkpoint_every == 0
-                or (stop_after is not None and self.state.rollouts >= stop_after)
-            ):
-                self._save(self.last_path)
-        bar.close()
-        return TrainResult(self.state, self.best_path, self.last_path, stopped)
+        self._postfix(bar)
+        stopped = interrupted = False
+        guard = self.interrupts
+        guard.deferring = True
+        try:
+            while self.state.rollouts < self.rollouts:
+                if stop_after is not None and self.state.rollouts >= stop_after:
+                    stopped = True
+                    break
+                if guard.requested:
+                    interrupted = True
+                    if self.saved_transitions != self.state.transitions:
+                        self._save(self.last_path)
+                    break
+                t0 = time.perf_counter()
+                self._rollout()
+                self._timing["train_seconds"] += time.perf_counter() - t0
+                self._timing["train_transitions"] += size
+                last = self.state.rollouts == self.rollouts
+                if self.state.transitions >= self.state.next_dev or last:
+                    # a Ctrl-C during an evaluation that no earlier Ctrl-C asked to finish
+                    # stops at once (the run then resumes from its last checkpoint)
+                    guard.deferring = guard.requested
+                    t0 = time.perf_counter()
+                    self._develop()
+                    self._timing["dev_seconds"] = time.perf_counter() - t0
+                    guard.deferring = True
+                if (
+                    last
+                    or self.state.rollouts % self.checkpoint_every == 0
+                    or (stop_after is not None and self.state.rollouts >= stop_after)
+                ):
+                    self._save(self.last_path)
+                self._postfix(bar)
+                bar.update(size)
+            interrupted = interrupted or (guard.requested and self.state.rollouts < self.rollouts)
+        finally:
+            guard.deferring = False
+            bar.close()
+        return TrainResult(self.state, self.best_path, self.last_path, stopped, interrupted)
 
     def _rollout(self) -> None:
         s = self.state
@@ -222,4 +389,8 @@ class Trainer:
         self.logger.log(metrics, step=s.transitions)
         if improved:
             self._save(self.best_path)
+        log.info(
+            "development evaluation at %s transitions: %.4f (best %.4f at %s transitions)",
+            f"{s.transitions:,}", value, s.best_value, f"{s.best_transitions:,}",
+        )
         return value

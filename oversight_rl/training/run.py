@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import logging
 import time
 import warnings
 from pathlib import Path
@@ -25,6 +26,8 @@ from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.run_folder import (
     InvalidRunError,
+    RunInterrupted,
+    announce,
     read_summary,
     run_metadata,
     run_status,
@@ -35,32 +38,110 @@ from oversight_rl.run_folder import (
 from oversight_rl.training.build import build
 from oversight_rl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
 from oversight_rl.training.config import BENCHMARKS, TrainSettings, check_train_config
-from oversight_rl.training.loop import TrainResult
+from oversight_rl.training.loop import InterruptGuard, TrainResult
 
 RESUME_OVERRIDABLE = ("resume", "stop_after_rollouts", "progress", "threads")
+log = logging.getLogger(__name__)
 
 
-def _resume(cfg: DictConfig) -> tuple[DictConfig, Path, dict]:
-    """The saved config, run folder and checkpoint of ``cfg.resume``."""
+def _hydra_job() -> tuple[list[str], dict[str, str]] | None:
+    """The command line's overrides and group choices of the current Hydra job, if any."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return None
+    hc = HydraConfig.get()
+    return list(hc.overrides.task), dict(hc.runtime.choices)
+
+
+def _saved_choices(run_dir: Path) -> dict[str, str] | None:
+    """The group choices the run was started with (its ``.hydra/hydra.yaml``), if known."""
+    path = run_dir / ".hydra" / "hydra.yaml"
+    if not path.is_file():
+        return None
+    choices = OmegaConf.select(OmegaConf.load(path), "hydra.runtime.choices")
+    return None if choices is None else dict(choices)
+
+
+def resume_conflicts(
+    cfg: DictConfig,
+    saved: dict,
+    overrides: list[str],
+    choices: dict[str, str] | None = None,
+    saved_choices: dict[str, str] | None = None,
+) -> list[str]:
+    """The command-line overrides of a resume that differ from the run's saved config.
+
+    Args:
+        cfg: the composed config of the resume command.
+        saved: the run's saved config.
+        overrides: the overrides the user typed (Hydra's ``overrides.task``).
+        choices: the resume command's group choices (``experiment``: ``smoke``, ...).
+        saved_choices: the group choices the run was started with, if known.
+
+    Returns:
+        ``key=value`` of each override that the resumed run ignores.
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    current = OmegaConf.to_container(cfg, resolve=True)
+    saved_cfg = OmegaConf.create(saved)
+    conflicts = []
+    for override in OverridesParser.create().parse_overrides(overrides):
+        key = override.key_or_group.lstrip("+~")
+        if key.split(".")[0] in (*RESUME_OVERRIDABLE, "hydra"):
+            continue
+        text = override.input_line or key
+        if choices is not None and key in choices:  # a group choice (algo=ppo, experiment=smoke)
+            if saved_choices is not None and key in saved_choices:
+                if saved_choices[key] != choices[key]:
+                    conflicts.append(text)
+                continue
+            if key not in current:  # a global preset such as experiment: cannot tell
+                conflicts.append(text)
+                continue
+        mine = OmegaConf.select(OmegaConf.create(current), key, default=None)
+        theirs = OmegaConf.select(saved_cfg, key, default=None)
+        if OmegaConf.is_config(mine):
+            mine = OmegaConf.to_container(mine)
+        if OmegaConf.is_config(theirs):
+            theirs = OmegaConf.to_container(theirs)
+        if mine != theirs:
+            conflicts.append(text)
+    return conflicts
+
+
+def _resume(cfg: DictConfig, overrides: list[str] | None = None,
+            choices: dict[str, str] | None = None) -> tuple[DictConfig, Path, dict]:
+    """The saved config, run folder and checkpoint of ``cfg.resume``.
+
+    Warns about the overrides that differ from the saved config (``overrides``: the ones the
+    user typed; without them, every key of ``cfg`` that differs).
+    """
     path = resolve_checkpoint(cfg.resume, "last.pt")
     checkpoint = load_checkpoint(path)
     saved = OmegaConf.create(checkpoint["config"])
-    current = OmegaConf.to_container(cfg, resolve=True)
-    ignored = [
-        k
-        for k in current
-        if k not in RESUME_OVERRIDABLE and current[k] != checkpoint["config"].get(k)
-    ]
+    run_dir = path.parent.parent
+    if overrides is None:
+        current = OmegaConf.to_container(cfg, resolve=True)
+        ignored = [
+            k
+            for k in current
+            if k not in RESUME_OVERRIDABLE and current[k] != checkpoint["config"].get(k)
+        ]
+    else:
+        ignored = resume_conflicts(cfg, checkpoint["config"], overrides, choices,
+                                   _saved_choices(run_dir))
     if ignored:
         warnings.warn(
-            f"resume: the run continues with its saved config; the current values of {ignored} "
+            f"resume: the run continues with its saved config; {ignored} differ from it and "
             "are ignored",
             UserWarning,
             stacklevel=2,
         )
     for key in RESUME_OVERRIDABLE:
         saved[key] = cfg.get(key)
-    return saved, path.parent.parent, checkpoint
+    return saved, run_dir, checkpoint
 
 
 def final_report(
@@ -152,20 +233,33 @@ def final_report(
             figures / "illustrative_path.png",
             f"{policy.name}: path {index}, {report.START_LABELS[settings.report.path_start]}",
         )
-    print(
-        f"\n{policy.name}: {settings.eval.paths} common-noise paths per start, "
-        f"seed {settings.eval.seed}\n"
+    log.info(
+        "%s: %d common-noise paths per start, seed %d\n%s",
+        policy.name, settings.eval.paths, settings.eval.seed, report.method_table(results),
     )
-    print(report.method_table(results))
     return summary, status
 
 
-def train(cfg: DictConfig, run_dir: Path) -> dict | None:
-    """Train, select, evaluate and report; returns the final summary (None if stopped early)."""
+def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) -> dict | None:
+    """Train, select, evaluate and report; returns the final summary (None if stopped early).
+
+    Args:
+        cfg: the composed config.
+        run_dir: the run folder (a resumed run's own folder replaces it).
+        overrides: the command line's overrides; a resume warns about those that differ from
+            the saved config (default: those of the current Hydra job, if any).
+
+    Raises:
+        RunInterrupted: on Ctrl-C, after recording the interruption in ``run_info.json``.
+    """
     wall0 = time.perf_counter()
     checkpoint = None
     if cfg.get("resume"):
-        cfg, run_dir, checkpoint = _resume(cfg)
+        job = _hydra_job()
+        choices = None
+        if overrides is None and job is not None:
+            overrides, choices = job
+        cfg, run_dir, checkpoint = _resume(cfg, overrides, choices)
     settings = check_train_config(cfg)
     if settings.threads is not None:
         torch.set_num_threads(settings.threads)
@@ -176,34 +270,46 @@ def train(cfg: DictConfig, run_dir: Path) -> dict | None:
     trainer, spec = build(cfg, settings, run_dir, resume_step)
     if checkpoint is not None:
         trainer.restore(checkpoint)
-        print(
-            f"resuming {run_dir} after {trainer.state.rollouts} rollouts "
-            f"({trainer.state.transitions:,} transitions)"
-        )
-    try:
-        result = trainer.run(settings.stop_after_rollouts)
-    finally:
-        trainer.logger.close()
-    seconds = dict(result.state.seconds)
-    info = {
-        "method": settings.algo.label,
-        "algo": settings.algo.name,
-        "rollouts": result.state.rollouts,
-        "transitions": result.state.transitions,
-        "best_transitions": result.state.best_transitions,
-        "best_dev_value": result.state.best_value,
-        "dev_history": result.state.dev_history,
-    }
-    if result.stopped:
-        info["wall_time_s"] = time.perf_counter() - wall0
-        write_json(
-            run_dir / "run_info.json",
-            run_metadata(settings.seed, status="stopped", training_seconds=seconds, **info),
-        )
-        print(f"stopped after {result.state.rollouts} rollouts; continue with resume={run_dir}")
-        return None
-    t0 = time.perf_counter()
-    summary, status = final_report(cfg, settings, run_dir, result, spec)
+    info = {"method": settings.algo.label, "algo": settings.algo.name}
+    with InterruptGuard() as guard:
+        trainer.interrupts = guard
+        announce(run_dir, f"train {settings.algo.label}")
+        if checkpoint is not None:
+            log.info(
+                "resuming after %d rollouts (%s transitions)",
+                trainer.state.rollouts, f"{trainer.state.transitions:,}",
+            )
+        try:
+            try:
+                result = trainer.run(settings.stop_after_rollouts)
+            finally:
+                trainer.logger.close()
+            info.update(
+                rollouts=result.state.rollouts,
+                transitions=result.state.transitions,
+                best_transitions=result.state.best_transitions,
+                best_dev_value=result.state.best_value,
+                dev_history=result.state.dev_history,
+            )
+            seconds = dict(result.state.seconds)
+            if result.interrupted:
+                _interrupted(settings, run_dir, trainer, info, wall0, resumable=True)
+            if result.stopped:
+                info["wall_time_s"] = time.perf_counter() - wall0
+                write_json(
+                    run_dir / "run_info.json",
+                    run_metadata(settings.seed, status="stopped", training_seconds=seconds,
+                                 **info),
+                )
+                log.info("stopped after %d rollouts; continue with: python -m oversight_rl.train "
+                         "resume=%s", result.state.rollouts, run_dir)
+                return None
+            t0 = time.perf_counter()
+            summary, status = final_report(cfg, settings, run_dir, result, spec)
+        except KeyboardInterrupt as err:
+            if isinstance(err, RunInterrupted):
+                raise
+            _interrupted(settings, run_dir, trainer, info, wall0, resumable=False)
     seconds["final_evaluation_and_report"] = time.perf_counter() - t0
     info["wall_time_s"] = time.perf_counter() - wall0
     write_json(
@@ -211,9 +317,35 @@ def train(cfg: DictConfig, run_dir: Path) -> dict | None:
         run_metadata(settings.seed, status="finished", run_status=status,
                      training_seconds=seconds, **info),
     )
-    print(f"\nwrote {run_dir / 'summary.json'} ({info['wall_time_s']:.1f} s)")
+    log.info("wrote %s (%.1f s)", run_dir / "summary.json", info["wall_time_s"])
     if not status["valid"]:
         raise InvalidRunError(f"{run_dir}: {status_line(status)}")
     return summary
 
 
+def _interrupted(settings: TrainSettings, run_dir: Path, trainer, info: dict, wall0: float,
+                 resumable: bool) -> None:
+    """Record a Ctrl-C in ``run_info.json`` and raise :class:`RunInterrupted` with its line."""
+    state = trainer.state
+    saved = trainer.saved_transitions
+    command = f"python -m oversight_rl.train resume={run_dir}"
+    if resumable:
+        where = f"saved a resumable checkpoint there; continue with: {command}"
+    elif saved is not None:
+        where = (f"no consistent state to save, so the resume restarts from the last checkpoint "
+                 f"({saved:,} transitions): {command}")
+    else:
+        where = "no checkpoint was written yet, so there is nothing to resume; start it again"
+    info = {
+        **info,
+        "rollouts": state.rollouts,
+        "transitions": state.transitions,
+        "resume_from_transitions": saved,
+        "wall_time_s": time.perf_counter() - wall0,
+    }
+    write_json(
+        run_dir / "run_info.json",
+        run_metadata(settings.seed, status="interrupted", training_seconds=dict(state.seconds),
+                     **info),
+    )
+    raise RunInterrupted(f"interrupted at {state.transitions:,} transitions; {where}")
