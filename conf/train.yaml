@@ -8,6 +8,7 @@ defaults:
   - collector: default
   - logger: csv
   - report: default
+  - sensitivity: baseline
   - _self_
   - experiment: paper
 

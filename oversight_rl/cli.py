@@ -9,7 +9,9 @@ Hydra's job, so that Hydra never sees these errors) and the ``main`` of ``compar
 * a bad setting or input (``ValueError``, including ``CheckpointError``, and
   ``FileNotFoundError``) prints ``error: <message>`` on one line to stderr and exits 2; an
   invalid run (:class:`~oversight_rl.run_folder.InvalidRunError`) exits 1; with
-  ``HYDRA_FULL_ERROR=1`` they are re-raised with their traceback instead;
+  ``HYDRA_FULL_ERROR=1`` they are re-raised with their traceback instead, and inside a
+  multirun they are logged and re-raised so that Hydra marks that job failed and runs the
+  others;
 * a failure before the run announced its folder (:func:`~oversight_rl.run_folder.announce`)
   removes the Hydra run folder if it holds nothing but ``.hydra/`` and the log file, so that a
   refused start leaves no empty folder behind;
@@ -100,10 +102,24 @@ def _log_to_files(level: int, message: str) -> None:
             handler.handle(record)
 
 
+def _in_multirun() -> bool:
+    """Whether this is one job of a Hydra multirun (whose other jobs must still run)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    except Exception:  # noqa: BLE001 - no Hydra job
+        return False
+
+
 def _fail(err: BaseException, code: int) -> None:
+    message = " ".join(str(err).split()) or type(err).__name__
     if os.environ.get("HYDRA_FULL_ERROR") == "1":
         raise err
-    message = " ".join(str(err).split()) or type(err).__name__
+    if _in_multirun():  # one line in the job's log; Hydra marks the job failed and goes on
+        _log_to_files(logging.ERROR, message)
+        raise err
     if isinstance(err, FileNotFoundError) and err.filename and str(err.filename) not in message:
         message = f"{message}: {err.filename}"
     if not remove_startup_leftovers():

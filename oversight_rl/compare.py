@@ -1,4 +1,4 @@
-"""Command line: the method comparison (spec section 9) from finished run folders.
+"""Command line: the method comparison (docs/model.md section 8) from finished run folders.
 
     python -m oversight_rl.compare outputs/reports/hawkes_ppo outputs/reports/ppo \\
         outputs/reports/oracle outputs/reports/pure_human --out outputs/reports/comparison

@@ -44,10 +44,9 @@ from oversight_rl.dgm.checkpoint import (
     save_networks,
 )
 from oversight_rl.dgm.collocation import CollocationSampler
-from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
+from oversight_rl.dgm.config import LABELS, BenchmarkConfig, SolveConfig
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
-from oversight_rl.dgm.results import LABELS
 from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
 from oversight_rl.physics.regimes import STARTS

@@ -90,7 +90,7 @@ class Quadratic:
 
 def expected_terms(p: ModelParams, regime: int, pts: StatePoints, d: dict, v, v_other,
                    a, e, nu, a_hat, with_error: bool) -> dict:
-    """The terms of spec section 6 from the hand-computed derivatives."""
+    """The terms of docs/model.md section 6 from the hand-computed derivatives."""
     kernel = fit_kernel(p)
     w = torch.as_tensor(kernel.weights[kernel.active], dtype=F64)
     big_a = torch.as_tensor(p.excitation_matrix, dtype=F64)

@@ -1,4 +1,4 @@
-"""Monte Carlo estimates of the simulator against exact moments (spec sections 2 and 5).
+"""Monte Carlo estimates of the simulator against exact moments (docs/model.md section 2 and 5).
 
 Tolerances are Z_TEST Monte Carlo standard errors with fixed seeds; where the reference is the
 continuous-time model, the O(dt) bias of frozen intensities is stated and added explicitly.
@@ -94,7 +94,7 @@ def test_hawkes_mean_counts_match_renewal_equation(make_env):
     continuous = continuous_mean_counts(p, effort)
     bias = np.abs(exact - continuous) / continuous
     # freezing the intensity on a microstep loses about A phi(0) dt of self-excitation
-    # (spec section 5: about half a percent in counts at baseline)
+    # (docs/model.md section 5: about half a percent in counts at baseline)
     assert (bias < 0.01).all(), f"discretisation bias {bias} larger than stated"
     assert not state.invalid.any()
 

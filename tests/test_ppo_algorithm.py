@@ -1,5 +1,5 @@
 """PPO pieces: GAE with the routed critic, the exact log-ratio, the entropy, the schedule and
-determinism (spec section 7)."""
+determinism (docs/model.md section 7.1)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Regime-routed networks, initialisation and the squashed-Gaussian policy (spec section 7)."""
+"""Regime-routed networks, initialisation and the squashed-Gaussian policy (docs/model.md section 7.1)."""
 
 from __future__ import annotations
 

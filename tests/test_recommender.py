@@ -1,4 +1,4 @@
-"""Tests of the nominal AI recommender (spec section 4)."""
+"""Tests of the nominal AI recommender (docs/model.md section 4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests of the reported statistics (spec section 9)."""
+"""Tests of the reported statistics (docs/model.md section 8)."""
 
 import json
 import math

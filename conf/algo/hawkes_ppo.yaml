@@ -1,4 +1,4 @@
-# Hawkes-PPO (spec section 7): PPO on the 46-number observation with the Hawkes filter bank
+# Hawkes-PPO (docs/model.md section 7.1): PPO on the 46-number observation with the Hawkes filter bank
 defaults:
   - ppo_schema
   - _self_

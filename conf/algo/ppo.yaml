@@ -1,4 +1,4 @@
-# PPO without filters (spec section 8): Hawkes-PPO with the 40 filter inputs held at zero
+# PPO without filters (docs/model.md section 7.2): Hawkes-PPO with the 40 filter inputs held at zero
 defaults:
   - ppo_schema
   - _self_

@@ -1,5 +1,5 @@
 # @package _global_
-# The paper budget (spec section 7): 480 rollouts of 1,024 paths x 32 decisions = 15,728,640
+# The paper budget (docs/model.md section 7.1): 480 rollouts of 1,024 paths x 32 decisions = 15,728,640
 # transitions; development evaluation every 786,432 transitions on 1,024 paths per start; final
 # report on 4,096 fresh common-noise paths per start.
 collector:

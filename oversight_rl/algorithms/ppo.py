@@ -1,4 +1,4 @@
-"""Hawkes-PPO and PPO (spec sections 7 and 8): TorchRL's ClipPPOLoss on regime-routed networks.
+"""Hawkes-PPO and PPO (docs/model.md section 7.1 and 7.2): TorchRL's ClipPPOLoss on regime-routed networks.
 
 Per rollout ``[envs, decisions]``:
 
@@ -55,7 +55,7 @@ LOSS_METRICS = (
 
 @dataclass
 class PPOConfig:
-    """Hyper-parameters of PPO (spec section 7); the schema of the Hydra ``algo`` group.
+    """Hyper-parameters of PPO (docs/model.md section 7.1); the schema of the Hydra ``algo`` group.
 
     ``name`` is the algo choice (``hawkes_ppo``, ``ppo``), ``label`` the method's name in tables
     and figures, ``filters`` whether the learner sees the Hawkes filter bank. The learning-rate

@@ -1,8 +1,8 @@
-"""Policy-agnostic batched Monte Carlo evaluation (spec section 9).
+"""Policy-agnostic batched Monte Carlo evaluation (docs/model.md section 8).
 
 :class:`Evaluator` runs a policy on ``paths`` common-noise paths per initial regime in one
 batched environment (the two starts share path identities, hence noise), collects the per-path
-records of spec section 9 and summarises them with :mod:`oversight_rl.analysis.stats`.
+records of docs/model.md section 8 and summarises them with :mod:`oversight_rl.analysis.stats`.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Tables and figures of spec section 9 from evaluation summaries and simulated paths.
+"""Tables and figures of docs/model.md section 8 from evaluation summaries and simulated paths.
 
 * :func:`method_table`: Table 1, the objective of every method from both starts with 90%
   intervals (markdown);

@@ -1,4 +1,4 @@
-"""Summary statistics of per-path Monte Carlo records (spec section 9).
+"""Summary statistics of per-path Monte Carlo records (docs/model.md section 8).
 
 Inputs are 1-D torch tensors over paths (any dtype and device; the arithmetic is float64).
 Outputs are plain Python floats, ints and dicts, so a summary can be written with ``json``;

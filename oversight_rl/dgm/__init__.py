@@ -1,4 +1,4 @@
-"""Full-information benchmarks solved by the Deep Galerkin Method (spec section 6).
+"""Full-information benchmarks solved by the Deep Galerkin Method (docs/model.md, section 6).
 
 * :mod:`~oversight_rl.dgm.network`: the gated DGM network and the terminal-condition ansatz;
 * :mod:`~oversight_rl.dgm.hjb`: the HJB residuals (Pure Human, oracle), greedy controls,
@@ -6,9 +6,8 @@
 * :mod:`~oversight_rl.dgm.collocation`: collocation distributions and the time curriculum;
 * :mod:`~oversight_rl.dgm.train`: the training loop, development checkpoints, residual audit;
 * :mod:`~oversight_rl.dgm.greedy`: the deployed greedy policy for the evaluator;
-* :mod:`~oversight_rl.dgm.checkpoint`, :mod:`~oversight_rl.dgm.results`: saved networks and
-  solved-benchmark summaries; :mod:`~oversight_rl.dgm.config`: the Hydra schemas of
-  ``python -m oversight_rl.solve``.
+* :mod:`~oversight_rl.dgm.checkpoint`: saved (sealed) networks;
+  :mod:`~oversight_rl.dgm.config`: the Hydra schemas of ``python -m oversight_rl.solve``.
 """
 
 from oversight_rl.dgm.checkpoint import load_policy, load_solved

@@ -1,4 +1,4 @@
-"""Collocation distributions and the time curriculum of the DGM solvers (spec section 6).
+"""Collocation distributions and the time curriculum of the DGM solvers (docs/model.md section 6).
 
 Per sample (``n`` = update index, ``N`` = number of updates, ``T`` = horizon):
 
@@ -33,7 +33,7 @@ from oversight_rl.physics.params import ModelParams
 
 @dataclass
 class CollocationConfig:
-    """The numbers of the collocation distributions (defaults: the oracle's, spec section 6)."""
+    """The numbers of the collocation distributions (defaults: the oracle's, docs/model.md section 6)."""
 
     rate_low: float = 0.15
     rate_high: float = 1.25

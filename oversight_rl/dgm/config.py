@@ -14,6 +14,7 @@ from oversight_rl.dgm.train import TrainConfig
 from oversight_rl.envs.factory import torch_dtype
 
 BENCHMARKS = ("pure_human", "oracle")
+LABELS = {"pure_human": "Pure Human", "oracle": "Oracle"}  # names in tables and figures
 
 
 @dataclass

@@ -1,4 +1,4 @@
-"""HJB residuals of the full-information benchmarks (spec section 6), term by term.
+"""HJB residuals of the full-information benchmarks (docs/model.md section 6), term by term.
 
 Two systems share one Hamiltonian:
 

@@ -9,7 +9,7 @@ and a linear output::
     S_{l+1} = (1 - G_l) * H_l + Z_l * S_l
     F(s)    = w . S_{L+1} + b
 
-:class:`DGMValue` imposes the terminal condition exactly (spec section 6):
+:class:`DGMValue` imposes the terminal condition exactly (docs/model.md section 6):
 ``V(t, x, ...) = g(x) + (T - t) (c + F(t, x, ...))``, so ``V(T, x, ...) = g(x)`` for every
 parameter value. Inputs are rows ``[t, x, ...]``; time enters ``F`` rescaled to ``2 t / T - 1``
 (the other coordinates are O(1) already). The activation is ``tanh``, smooth enough for the

@@ -31,7 +31,7 @@ DevCallback = Callable[[], dict[str, float]]  # -> {start: mean objective on the
 
 @dataclass
 class TrainConfig:
-    """Optimisation settings (defaults: spec section 6)."""
+    """Optimisation settings (defaults: docs/model.md section 6)."""
 
     updates: int = 6000
     batch_size: int = 512

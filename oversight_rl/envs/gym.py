@@ -2,7 +2,7 @@
 
 Both classes drive the batched TorchRL simulator built by
 :func:`oversight_rl.envs.factory.make_env` (the simulator, the Hawkes filter bank and the
-46-number policy observation of spec section 5); no physics lives here.
+46-number policy observation of docs/model.md section 5); no physics lives here.
 
 * :class:`TurbulentOversightGymEnv`: one path, a ``gymnasium.Env``.
 * :class:`TurbulentOversightVectorEnv`: ``num_envs`` paths in one batched simulator, a

@@ -4,7 +4,7 @@
 ``Z^{k,j}_t = sum_{type-j incidents s < t} exp(-beta_k (t - s))`` from the incident ages an
 environment reports at each step, so it works on any environment that reports incident times
 (padded ages plus a mask). :class:`PolicyObservation` assembles the observation vector
-``O = (t, X, I, Z (S first), N^S, N^A, 1{I=1} a_raw)`` of spec section 5.
+``O = (t, X, I, Z (S first), N^S, N^A, 1{I=1} a_raw)`` of docs/model.md section 5.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
 
 
 class TurbulentOversightEnv(EnvBase):
-    """Batched simulator of human oversight of a turbulent AI (spec sections 2 to 5).
+    """Batched simulator of human oversight of a turbulent AI (docs/model.md section 2 to 5).
 
     Every path steps in vectorised tensor operations; one ``step`` is one decision interval of
     ``decision_interval`` (five microsteps at baseline). The action is the physical control

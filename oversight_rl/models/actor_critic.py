@@ -1,4 +1,4 @@
-"""The squashed-Gaussian policy and the critic of spec section 7, as TorchRL modules.
+"""The squashed-Gaussian policy and the critic of docs/model.md section 7.1, as TorchRL modules.
 
 The actor samples a *latent* ``y ~ N(mean, diag(exp(2 logstd)))`` from a TorchRL
 :class:`~torchrl.modules.ProbabilisticActor` with an :class:`~torchrl.modules.IndependentNormal`
@@ -46,7 +46,7 @@ OBSERVATION_KEYS = ("observation", "regime")
 
 @dataclass
 class ModelConfig:
-    """Network sizes and initialisation (spec section 7); the Hydra ``model`` group.
+    """Network sizes and initialisation (docs/model.md section 7.1); the Hydra ``model`` group.
 
     The initial controls set the actor's output biases: the mean of latent ``j`` starts at
     ``atanh(2 u_j / u_max_j - 1)``, so the controls of the mean latent are the given values

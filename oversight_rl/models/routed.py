@@ -1,4 +1,4 @@
-"""Regime-routed networks: one independent network per regime (spec section 7).
+"""Regime-routed networks: one independent network per regime (docs/model.md section 7.1).
 
 :class:`RegimeRouted` holds one network per regime and sends each sample through the network
 of its *current* regime. Nothing is shared between the networks, and a sample only reaches the

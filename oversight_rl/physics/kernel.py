@@ -1,4 +1,4 @@
-"""The power-law Hawkes kernel and its exponential-mixture fit (spec section 2).
+"""The power-law Hawkes kernel and its exponential-mixture fit (docs/model.md section 2).
 
 ``phi(r) = (1 + rho r)^(-beta)`` is represented in the simulator by
 ``sum_k w_k exp(-beta_k r)`` on the public filter grid ``beta_k = k / 4``, with ``w_k >= 0``

@@ -1,4 +1,4 @@
-"""Common random numbers: counter-based noise streams (spec section 5).
+"""Common random numbers: counter-based noise streams (docs/model.md section 5).
 
 Every random number of the simulator is a hash of ``(seed, path id, episode, microstep, draw
 slot)``. Nothing depends on the policy, on the batch size or on the order in which paths are

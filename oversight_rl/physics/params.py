@@ -1,4 +1,4 @@
-"""Model parameters of the turbulent-oversight problem (spec sections 2 and 3).
+"""Model parameters of the turbulent-oversight problem (docs/model.md section 2 and 3).
 
 One dataclass, :class:`ModelParams`, holds every number of the model and of the numerical
 protocol. Its defaults are the spec's baseline; it is also the Hydra schema of ``env.params``,
@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 CHANNELS = ("state", "action")  # incident types S and A, in this order everywhere
-# the reward decomposition of spec section 9, signed so that the components sum to the reward
+# the reward decomposition of docs/model.md section 8, signed so that the components sum to the reward
 REWARD_COMPONENTS = (
     "running_benefit",
     "terminal_benefit",
@@ -102,7 +102,7 @@ class ModelParams:
     # filter grid beta_k = k * filter_rate_step, k = 1..n_filters
     n_filters: int = 20
     filter_rate_step: float = 0.25
-    # simulator bounds (spec section 5)
+    # simulator bounds (docs/model.md section 5)
     incident_thinning_bound: float = 32.0
     switch_thinning_bound: float = 4.0
     candidate_capacity: int = 10

@@ -1,4 +1,4 @@
-"""The nominal AI recommender ``a*(t, x)`` (spec section 4).
+"""The nominal AI recommender ``a*(t, x)`` (docs/model.md section 4).
 
 The AI solves a project-only problem (no incidents, no turbulence, no error, no switching),
 ``b in [0, b_max]``, ``sigma(b) = sigma0 + sigma1 b``, ``v(T, x) = g(x)``:
@@ -120,7 +120,7 @@ def _best_candidate(candidates, objective) -> np.ndarray:
 
 
 def greedy_action(p, q, params: ModelParams) -> np.ndarray:
-    """Maximiser of :func:`control_hamiltonian` over ``b in [0, action_max]`` (spec section 4).
+    """Maximiser of :func:`control_hamiltonian` over ``b in [0, action_max]`` (docs/model.md section 4).
 
     Compares the endpoints and, where ``H`` is concave, the clipped stationary point
     ``(p + (q - eta) sigma0 sigma1) / (2 - (q - eta) sigma1^2)``.
@@ -315,7 +315,7 @@ def default_cache_dir() -> Path:
 
 
 class NominalRecommender:
-    """The frozen nominal AI recommender ``a*(t, x)`` of spec section 4, as a lookup table.
+    """The frozen nominal AI recommender ``a*(t, x)`` of docs/model.md section 4, as a lookup table.
 
     Construction solves the HJB with :func:`solve_hjb` (about 2 s at the default resolution)
     or loads the result from an ``.npz`` cache keyed by the relevant :class:`ModelParams`

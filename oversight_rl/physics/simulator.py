@@ -1,4 +1,4 @@
-"""The microstep protocol of spec section 5, in plain tensors.
+"""The microstep protocol of docs/model.md section 5, in plain tensors.
 
 :class:`Simulator` advances a batch of paths over one decision interval: frozen coefficients per
 microstep, exact exponential (OU) integration of ``X``, ``R`` and the filters, thinning of the
@@ -120,7 +120,7 @@ class IntervalOutcome:
 
 
 class Simulator:
-    """Batched simulator of the turbulent-oversight model (spec sections 2 and 5).
+    """Batched simulator of the turbulent-oversight model (docs/model.md section 2 and 5).
 
     Args:
         params: the model parameters.

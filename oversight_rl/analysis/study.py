@@ -1,0 +1,739 @@
+"""The sensitivity study (docs/model.md sections 3 and 8, table 2) from the run folders of a multirun.
+
+:func:`load_study` finds the job folders under a multirun folder (``python -m oversight_rl.train
+--multirun experiment=sensitivity`` or ``experiment=seeds``), identifies each job's
+configuration from its composed config (the three multipliers ``env.params.excitation_scale``,
+``human_cost_scale`` and ``switch_fee_scale``, mapped to the 11 labels of
+:data:`CONFIGURATIONS`; the ``sensitivity=`` choice of ``.hydra/overrides.yaml`` is checked
+against them) and its training seed, and reads its ``summary.json`` with
+:func:`oversight_rl.run_folder.read_summary`. :func:`write_study` writes
+
+* ``table.md`` / ``table.csv``: table 2, for each configuration and start Human time (%),
+  conditional effort, switches, incidents, burst (%), terminal quality and objective with 90%
+  intervals, then the paired contrast of each configuration against the baseline;
+* ``contrasts.csv``: those contrasts: per-path differences on common noise (same evaluation seed
+  and path ids) from each job's ``final_records.pt``, paths invalid in either run excluded,
+  :func:`oversight_rl.analysis.stats.paired_difference`;
+* ``seeds.md`` / ``seeds.csv`` when a configuration ran with several training seeds: beside each
+  run's evaluation interval, the between-seed mean, standard deviation and 90% t-interval of
+  the objective and of Human time for each start;
+* ``figures/sensitivity.png``: one panel per measure, configurations on the x axis, AI and
+  Human starts side by side, 90% error bars (and the paired objective contrast).
+
+A failed job (a folder without ``summary.json``), an invalid run, a job whose records cannot be
+paired, and each of the 11 configurations absent from a sensitivity study are *problems*: named
+in the tables and in :attr:`Study.problems`, never left out silently.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from omegaconf import OmegaConf
+
+from oversight_rl.analysis.stats import format_cell, paired_difference
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import STARTS
+from oversight_rl.run_folder import read_summary
+
+MULTIPLIERS = ("excitation_scale", "human_cost_scale", "switch_fee_scale")
+SYMBOLS = ("s_A", "s_c", "s_K")
+
+# the 11 configurations of docs/model.md section 3: (excitation_scale, human_cost_scale, switch_fee_scale),
+# in the order of table 2; the option names of the conf/sensitivity group
+CONFIGURATIONS: dict[str, tuple[float, float, float]] = {
+    "baseline": (1.0, 1.0, 1.0),
+    "excitation_0.5": (0.5, 1.0, 1.0),
+    "excitation_1.5": (1.5, 1.0, 1.0),
+    "human_cost_0.75": (1.0, 0.75, 1.0),
+    "human_cost_1.25": (1.0, 1.25, 1.0),
+    "switch_fee_0.5": (1.0, 1.0, 0.5),
+    "switch_fee_2": (1.0, 1.0, 2.0),
+    "excitation_0.5_human_cost_0.75": (0.5, 0.75, 1.0),
+    "excitation_0.5_human_cost_1.25": (0.5, 1.25, 1.0),
+    "excitation_1.5_human_cost_0.75": (1.5, 0.75, 1.0),
+    "excitation_1.5_human_cost_1.25": (1.5, 1.25, 1.0),
+}
+BASELINE = "baseline"
+
+START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}
+
+# table 2's measures: summary key, column title
+MEASURES = (
+    ("human_time_pct", "Human time (%)"),
+    ("conditional_effort", "cond. effort"),
+    ("switches", "switches"),
+    ("incidents", "incidents"),
+    ("burst_pct", "burst (%)"),
+    ("terminal_quality", "X_T"),
+    ("objective", "objective"),
+)
+# the paired contrasts: per-path measures (conditional effort is a pooled ratio, not a path
+# mean, and has no paired path difference)
+CONTRASTS = (
+    ("objective", "objective"),
+    ("human_time_pct", "Human time (pp)"),
+    ("switches", "switches"),
+    ("incidents", "incidents"),
+    ("burst_pct", "burst (pp)"),
+    ("terminal_quality", "X_T"),
+)
+SEED_MEASURES = (("objective", "objective"), ("human_time_pct", "Human time (%)"))
+
+# settings that may differ between the jobs of one study without changing their results
+_IGNORED = re.compile(
+    r"^(seed|resume|stop_after_rollouts|checkpoint_every_rollouts|progress|threads|"
+    r"eval\.progress|logger\..*|report\..*|env\.params\.("
+    + "|".join(MULTIPLIERS)
+    + r"))$"
+)
+
+
+def label_of(multipliers: Sequence[float]) -> str:
+    """The configuration label of ``(excitation, human cost, switch fee)`` multipliers.
+
+    Examples:
+        >>> label_of((1.5, 0.75, 1.0))
+        'excitation_1.5_human_cost_0.75'
+        >>> label_of((2.0, 1.0, 1.0))
+        'custom (s_A=2, s_c=1, s_K=1)'
+    """
+    for name, values in CONFIGURATIONS.items():
+        if all(math.isclose(a, b, rel_tol=0, abs_tol=1e-12) for a, b in zip(multipliers, values)):
+            return name
+    return "custom (" + ", ".join(f"{s}={m:g}" for s, m in zip(SYMBOLS, multipliers)) + ")"
+
+
+@dataclass
+class Job:
+    """One job folder of the study."""
+
+    name: str  # the folder, relative to the study folder
+    folder: Path
+    configuration: str | None = None  # label (None: no composed config to read)
+    multipliers: tuple[float, float, float] | None = None
+    choice: str | None = None  # the sensitivity= option the job was launched with
+    seed: int | None = None
+    eval_seed: int | None = None
+    horizon: float = ModelParams().horizon
+    status: str = "ok"  # ok, failed, invalid, unknown
+    message: str = ""
+    summary: dict | None = None
+    settings: dict = field(default_factory=dict)
+    experiment: str | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    def describe(self) -> str:
+        seed = f", seed {self.seed}" if self.seed is not None else ""
+        return f"{self.name} ({self.configuration or 'unknown configuration'}{seed})"
+
+    def records(self) -> dict[str, dict[str, torch.Tensor]]:
+        """The per-path records ``{start: {key: tensor}}`` of ``final_records.pt``."""
+        path = self.folder / "final_records.pt"
+        if not path.is_file():
+            raise ValueError(f"{self.name} has no final_records.pt (per-path records)")
+        return torch.load(path, map_location="cpu", weights_only=True)
+
+
+@dataclass
+class Study:
+    """The jobs of a multirun folder, what was expected of it and what went wrong."""
+
+    root: Path
+    jobs: list[Job]
+    expected: list[str]  # configurations expected (the 11 for a sensitivity study)
+    problems: list[str]
+    notes: list[str]
+
+    @property
+    def configurations(self) -> list[str]:
+        """Expected configurations first (table 2's order), then any others found."""
+        found = [j.configuration for j in self.jobs if j.configuration]
+        order = list(self.expected) + [c for c in CONFIGURATIONS if c in found]
+        order += sorted(c for c in found if c not in CONFIGURATIONS)
+        return list(dict.fromkeys(order))
+
+    def ok_jobs(self, configuration: str | None = None) -> list[Job]:
+        jobs = [j for j in self.jobs if j.ok]
+        if configuration is not None:
+            jobs = [j for j in jobs if j.configuration == configuration]
+        return sorted(jobs, key=lambda j: (j.seed if j.seed is not None else -1, j.name))
+
+    def missing(self) -> list[str]:
+        """Expected configurations without any job folder."""
+        found = {j.configuration for j in self.jobs}
+        return [c for c in self.expected if c not in found]
+
+
+# ---------------------------------------------------------------------------------- reading
+def _natural(path: Path) -> list:
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
+
+
+def _is_job(folder: Path) -> bool:
+    return any(
+        (folder / f).is_file() for f in (".hydra/config.yaml", "config.yaml", "summary.json")
+    )
+
+
+def find_job_folders(root: Path) -> list[Path]:
+    """Job folders under ``root`` (``root`` itself if it is one), in job-number order.
+
+    A job folder holds ``.hydra/config.yaml``, ``config.yaml`` or ``summary.json``; hidden
+    folders (``.submitit``, ``.hydra``) are not searched.
+    """
+    root = Path(root)
+    if _is_job(root):
+        return [root]
+    found = []
+    for sub in sorted((p for p in root.iterdir() if p.is_dir()), key=_natural):
+        if not sub.name.startswith("."):
+            found += find_job_folders(sub)
+    return found
+
+
+def _flatten(node, prefix: str = "") -> dict:
+    if isinstance(node, dict):
+        out = {}
+        for k, v in node.items():
+            out.update(_flatten(v, f"{prefix}{k}."))
+        return out
+    return {prefix[:-1]: node}
+
+
+def _choice(folder: Path) -> tuple[str | None, str | None]:
+    """The ``sensitivity`` and ``experiment`` options the job was launched with, if known."""
+    sensitivity = experiment = None
+    hydra_file = folder / ".hydra" / "hydra.yaml"
+    if hydra_file.is_file():
+        choices = OmegaConf.load(hydra_file).hydra.runtime.get("choices", {}) or {}
+        sensitivity, experiment = choices.get("sensitivity"), choices.get("experiment")
+    overrides = folder / ".hydra" / "overrides.yaml"
+    if overrides.is_file():
+        for line in OmegaConf.to_container(OmegaConf.load(overrides)) or []:
+            key, _, value = str(line).lstrip("+~").partition("=")
+            if key == "sensitivity":
+                sensitivity = value
+            elif key == "experiment":
+                experiment = value
+    return sensitivity, experiment
+
+
+def read_job(folder: Path, root: Path) -> Job:
+    """A job folder's configuration, seed and summary (its status says what is wrong)."""
+    folder = Path(folder)
+    name = folder.relative_to(root).as_posix() if folder != root else folder.name
+    job = Job(name=name, folder=folder)
+    job.choice, job.experiment = _choice(folder)
+    for config in (folder / "config.yaml", folder / ".hydra" / "config.yaml"):
+        if config.is_file():
+            cfg = OmegaConf.to_container(OmegaConf.load(config), resolve=False)
+            params = (cfg.get("env") or {}).get("params") or {}
+            job.multipliers = tuple(float(params.get(m, 1.0)) for m in MULTIPLIERS)
+            job.configuration = label_of(job.multipliers)
+            job.seed = cfg.get("seed")
+            job.eval_seed = (cfg.get("eval") or {}).get("seed")
+            job.horizon = float(params.get("horizon", job.horizon))
+            job.settings = {
+                k: v for k, v in _flatten(cfg).items() if not _IGNORED.match(k)
+            }
+            break
+    if job.configuration is None:
+        job.configuration = job.choice  # best guess; the job is reported as failed anyway
+    elif job.choice and job.choice in CONFIGURATIONS and job.choice != job.configuration:
+        job.message = (
+            f"launched as sensitivity={job.choice} but its multipliers "
+            f"{dict(zip(SYMBOLS, job.multipliers))} are those of {job.configuration}"
+        )
+    if not (folder / "summary.json").is_file():
+        job.status = "failed"
+        log_files = sorted(p.name for p in folder.glob("*.log"))
+        where = f" (see {', '.join(log_files)})" if log_files else ""
+        job.message = f"no summary.json: the job did not finish{where}"
+        return job
+    try:
+        job.summary = read_summary(folder, name)
+    except ValueError as err:
+        job.status = "invalid" if "invalid run" in str(err) else "failed"
+        job.message = str(err)
+        return job
+    if job.configuration is None:
+        job.status, job.message = "unknown", "no config.yaml: its configuration is unknown"
+    return job
+
+
+def _is_sensitivity_study(root: Path, jobs: list[Job]) -> bool:
+    multirun = root / "multirun.yaml"
+    if multirun.is_file():
+        params = OmegaConf.load(multirun).get("hydra", {}).get("sweeper", {}).get("params") or {}
+        if "sensitivity" in params or "+sensitivity" in params:
+            return True
+    return any(j.experiment == "sensitivity" for j in jobs)
+
+
+def load_study(root: Path | str, expect: str = "auto") -> Study:
+    """Read every job of a multirun folder.
+
+    Args:
+        root: the multirun folder (``hydra.sweep.dir``), or any folder above job folders.
+        expect: which configurations must be present: ``"all"`` the 11, ``"found"`` those
+            found, ``"auto"`` the 11 when the folder is a sensitivity study (its sweep ran
+            ``experiment=sensitivity`` or swept ``sensitivity``), else those found.
+
+    Raises:
+        ValueError: if ``root`` is not a folder or holds no job folder.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"study: {root} is not a folder")
+    if expect not in ("auto", "all", "found"):
+        raise ValueError(f"expect={expect!r} is unknown; allowed: auto, all, found")
+    folders = find_job_folders(root)
+    if not folders:
+        raise ValueError(f"study: {root} holds no job folder (no summary.json, no config.yaml)")
+    jobs = [read_job(f, root) for f in folders]
+    if expect == "all" or (expect == "auto" and _is_sensitivity_study(root, jobs)):
+        expected = list(CONFIGURATIONS)
+    else:
+        expected = []
+    problems, notes = [], []
+    for job in jobs:
+        if not job.ok:
+            problems.append(f"{job.status.upper()} job {job.describe()}: {job.message}")
+        elif job.message:
+            notes.append(f"{job.describe()}: {job.message}")
+    study = Study(root, jobs, expected, problems, notes)
+    for configuration in study.missing():
+        problems.append(f"MISSING configuration {configuration}: no job folder in {root}")
+    seen: dict[tuple, str] = {}
+    for job in study.ok_jobs():
+        key = (job.configuration, job.seed)
+        if key in seen:
+            notes.append(
+                f"{job.name} repeats {seen[key]} ({job.configuration}, seed {job.seed}); "
+                "the between-seed statistics use the first"
+            )
+        seen.setdefault(key, job.name)
+    ok = study.ok_jobs()
+    if ok:
+        reference = ok[0].settings
+        differ = sorted(
+            {k for j in ok[1:] for k in reference.keys() | j.settings.keys()
+             if reference.get(k) != j.settings.get(k)}
+        )
+        if differ:
+            notes.append(
+                "the jobs differ in settings other than the multipliers and the training seed: "
+                + ", ".join(differ)
+            )
+    return study
+
+
+# ---------------------------------------------------------------------------------- contrasts
+def _path_values(records: dict[str, torch.Tensor], key: str, horizon: float) -> torch.Tensor:
+    if key == "human_time_pct":
+        return 100.0 * records["human_time"].double() / horizon
+    if key == "burst_pct":
+        return 100.0 * records["burst"].double()
+    return records[key].double()
+
+
+def contrast(job: Job, base: Job) -> dict[str, dict]:
+    """Paired path differences ``job - base`` of :data:`CONTRASTS` for each start both have.
+
+    Returns:
+        ``{start: {"n_paths": int, measure: interval dict}}``.
+
+    Raises:
+        ValueError: if the two runs were not evaluated on the same common-noise paths.
+    """
+    if job.eval_seed != base.eval_seed:
+        raise ValueError(
+            f"{job.name} was evaluated with eval.seed={job.eval_seed}, the baseline "
+            f"{base.name} with {base.eval_seed}: no common noise"
+        )
+    mine, theirs = job.records(), base.records()
+    out = {}
+    for start in [s for s in STARTS if s in mine and s in theirs]:
+        x, y = mine[start], theirs[start]
+        n = x["objective"].shape[0]
+        if y["objective"].shape[0] != n:
+            raise ValueError(
+                f"{job.name} has {n} paths from {start}, the baseline {base.name} "
+                f"{y['objective'].shape[0]}: not the same paths"
+            )
+        invalid = torch.zeros(n, dtype=torch.bool)
+        for r in (x, y):
+            if "invalid" in r:
+                invalid |= r["invalid"].bool()
+        valid = ~invalid
+        if int(valid.sum()) == 0:
+            raise ValueError(f"{job.name} vs {base.name}: no path valid in both from {start}")
+        row = {"n_paths": int(valid.sum())}
+        for key, _ in CONTRASTS:
+            row[key] = paired_difference(
+                _path_values(x, key, job.horizon)[valid], _path_values(y, key, base.horizon)[valid]
+            )
+        out[start] = row
+    return out
+
+
+def contrasts(study: Study) -> list[dict]:
+    """The paired contrast of every valid non-baseline job with the baseline job of the same
+    training seed (else the first valid baseline job); failures become problems."""
+    bases = study.ok_jobs(BASELINE)
+    rows = []
+    if not bases:
+        if any(j.configuration != BASELINE for j in study.ok_jobs()):
+            study.problems.append(
+                "NO BASELINE: no valid baseline run, so no paired contrast was computed"
+            )
+        return rows
+    for job in study.ok_jobs():
+        if job.configuration == BASELINE:
+            continue
+        base = next((b for b in bases if b.seed == job.seed), bases[0])
+        try:
+            result = contrast(job, base)
+        except (ValueError, RuntimeError, OSError) as err:
+            study.problems.append(f"NOT PAIRED job {job.describe()}: {err}")
+            rows.append({"job": job, "base": base, "error": str(err)})
+            continue
+        rows.append({"job": job, "base": base, "starts": result})
+    return rows
+
+
+# ---------------------------------------------------------------------------------- seeds
+def between_seeds(values: Sequence[float], level: float = 0.90) -> dict[str, float]:
+    """Mean, standard deviation (ddof=1) and two-sided ``level`` t-interval of per-seed values.
+
+    Examples:
+        >>> round(between_seeds([1.0, 2.0, 3.0])["ci_high"], 4)
+        3.6861
+    """
+    from scipy.stats import t as student_t
+
+    x = torch.tensor([float(v) for v in values], dtype=torch.float64)
+    n = x.numel()
+    mean = x.mean().item()
+    if n < 2:
+        return {"mean": mean, "sd": math.nan, "ci_low": math.nan, "ci_high": math.nan, "n": n}
+    sd = x.std(correction=1).item()
+    half = float(student_t.ppf(0.5 + level / 2, n - 1)) * sd / math.sqrt(n)
+    return {"mean": mean, "sd": sd, "ci_low": mean - half, "ci_high": mean + half, "n": n}
+
+
+def seed_rows(study: Study) -> list[dict]:
+    """For each configuration run with at least two training seeds, each start and each of
+    :data:`SEED_MEASURES`: the per-seed evaluation intervals and the between-seed statistics."""
+    rows = []
+    for configuration in study.configurations:
+        per_seed: dict[int, Job] = {}
+        for job in study.ok_jobs(configuration):
+            per_seed.setdefault(job.seed, job)
+        if len(per_seed) < 2:
+            continue
+        for start in STARTS:
+            jobs = [j for j in per_seed.values() if start in j.summary]
+            if not jobs:
+                continue
+            for key, title in SEED_MEASURES:
+                evals = {j.seed: j.summary[start][key] for j in jobs}
+                rows.append({
+                    "configuration": configuration,
+                    "start": start,
+                    "measure": key,
+                    "title": title,
+                    "evaluations": evals,
+                    "between": between_seeds([e["mean"] for e in evals.values()]),
+                })
+    return rows
+
+
+# ---------------------------------------------------------------------------------- output
+def _num(v, digits: int = 3) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.{digits}f}"
+
+
+def _csv_num(v) -> str:
+    return "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
+
+
+def _md(header: list[str], rows: list[list[str]]) -> str:
+    lines = [header, ["---"] * len(header), *rows]
+    return "\n".join("| " + " | ".join(line) + " |" for line in lines)
+
+
+def _status_cell(job: Job) -> str:
+    return f"**{job.status.upper()}**: {job.message}"
+
+
+def level_table(study: Study, digits: int = 3) -> tuple[str, list[dict]]:
+    """Table 2 (markdown) and its CSV rows: every configuration x job x start, problems named."""
+    header = ["configuration", "start", "seed", *(t for _, t in MEASURES), "paths", "job"]
+    md_rows, csv_rows = [], []
+    for configuration in study.configurations:
+        jobs = sorted(
+            (j for j in study.jobs if j.configuration == configuration),
+            key=lambda j: (j.seed if j.seed is not None else -1, j.name),
+        )
+        if not jobs:
+            md_rows.append([configuration, "-", "-", "**MISSING**: no job ran this configuration",
+                            *[""] * (len(MEASURES) - 1), "", ""])
+            csv_rows.append({"configuration": configuration, "status": "missing",
+                             "message": "no job ran this configuration"})
+            continue
+        for job in jobs:
+            if not job.ok:
+                md_rows.append([configuration, "-", str(job.seed), _status_cell(job),
+                                *[""] * (len(MEASURES) - 1), "", job.name])
+                csv_rows.append({"configuration": configuration, "seed": job.seed,
+                                 "job": job.name, "status": job.status, "message": job.message})
+                continue
+            for start in [s for s in STARTS if s in job.summary]:
+                s = job.summary[start]
+                md_rows.append([
+                    configuration, START_LABELS[start], str(job.seed),
+                    *(format_cell(s.get(k), digits) for k, _ in MEASURES),
+                    f"{s['n_paths']} (+{s['invalid_paths']} invalid)", job.name,
+                ])
+                row = {"configuration": configuration, "start": start, "seed": job.seed,
+                       "job": job.name, "status": "ok", "message": job.message,
+                       "n_paths": s["n_paths"], "invalid_paths": s["invalid_paths"]}
+                for k, _ in MEASURES:
+                    stat = s.get(k) or {}
+                    for part in ("mean", "ci_low", "ci_high"):
+                        row[f"{k}_{part}"] = stat.get(part)
+                csv_rows.append(row)
+    return _md(header, md_rows), csv_rows
+
+
+def contrast_table(rows: list[dict], digits: int = 3) -> tuple[str, list[dict]]:
+    header = ["configuration", "start", "seed", *(f"Δ {t}" for _, t in CONTRASTS), "paths",
+              "baseline job"]
+    md_rows, csv_rows = [], []
+    for r in rows:
+        job, base = r["job"], r["base"]
+        if "error" in r:
+            md_rows.append([job.configuration, "-", str(job.seed), f"**NOT PAIRED**: {r['error']}",
+                            *[""] * (len(CONTRASTS) - 1), "", base.name])
+            csv_rows.append({"configuration": job.configuration, "seed": job.seed,
+                             "job": job.name, "baseline_job": base.name, "status": "not paired",
+                             "message": r["error"]})
+            continue
+        for start, c in r["starts"].items():
+            md_rows.append([job.configuration, START_LABELS[start], str(job.seed),
+                            *(format_cell(c[k], digits) for k, _ in CONTRASTS),
+                            str(c["n_paths"]), base.name])
+            row = {"configuration": job.configuration, "start": start, "seed": job.seed,
+                   "job": job.name, "baseline_job": base.name, "status": "ok", "message": "",
+                   "n_paths": c["n_paths"]}
+            for k, _ in CONTRASTS:
+                for part in ("mean", "ci_low", "ci_high"):
+                    row[f"{k}_{part}"] = c[k][part]
+            csv_rows.append(row)
+    return _md(header, md_rows), csv_rows
+
+
+def seeds_table(rows: list[dict], digits: int = 3) -> tuple[str, list[dict]]:
+    """Per configuration: each seed's evaluation interval beside the between-seed mean, sd and
+    90% t-interval (markdown), and the CSV rows (one per seed and one ``between-seed``)."""
+    parts, csv_rows = [], []
+    for configuration in dict.fromkeys(r["configuration"] for r in rows):
+        mine = [r for r in rows if r["configuration"] == configuration]
+        seeds = sorted({s for r in mine for s in r["evaluations"]})
+        header = ["start", "measure", *(f"seed {s} (evaluation 90%)" for s in seeds),
+                  "between-seed mean", "sd", "90% t-interval", "seeds"]
+        md_rows = []
+        for r in mine:
+            b = r["between"]
+            md_rows.append([
+                START_LABELS[r["start"]], r["title"],
+                *(format_cell(r["evaluations"].get(s), digits) for s in seeds),
+                _num(b["mean"], digits), _num(b["sd"], digits),
+                f"[{_num(b['ci_low'], digits)}, {_num(b['ci_high'], digits)}]", str(b["n"]),
+            ])
+            base = {"configuration": configuration, "start": r["start"], "measure": r["measure"]}
+            for s, e in r["evaluations"].items():
+                csv_rows.append({**base, "row": f"seed {s}", "seed": s, "mean": e["mean"],
+                                 "ci_low": e["ci_low"], "ci_high": e["ci_high"],
+                                 "interval": "evaluation 90% (normal)"})
+            csv_rows.append({**base, "row": "between-seed", "mean": b["mean"], "sd": b["sd"],
+                             "ci_low": b["ci_low"], "ci_high": b["ci_high"], "n_seeds": b["n"],
+                             "interval": "between-seed 90% (t)"})
+        parts += [f"## {configuration}", "", _md(header, md_rows), ""]
+    return "\n".join(parts), csv_rows
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with path.open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: _csv_num(v) if isinstance(v, float) else v for k, v in r.items()})
+
+
+def plot_study(study: Study, contrast_rows: list[dict], path: Path) -> Path:
+    """One panel per measure (and the paired objective contrast), configurations on the x axis,
+    AI and Human starts side by side, 90% error bars; a failed or missing configuration keeps
+    its place on the axis with its status in the tick label."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    configurations = study.configurations
+    ticks = []
+    for c in configurations:
+        jobs = [j for j in study.jobs if j.configuration == c]
+        if not jobs:
+            ticks.append(f"{c} [MISSING]")
+        elif not any(j.ok for j in jobs):
+            ticks.append(f"{c} [{jobs[0].status.upper()}]")
+        elif not all(j.ok for j in jobs):
+            ticks.append(f"{c} [{sum(not j.ok for j in jobs)} job(s) failed]")
+        else:
+            ticks.append(c)
+    panels = [(k, t) for k, t in MEASURES] + [("contrast", "objective - baseline (paired)")]
+    fig, axes = plt.subplots(2, 4, figsize=(20, 9.5), sharex=True)
+    x = np.arange(len(configurations))
+    colors = {"ai_start": "C0", "human_start": "C3"}
+
+    def draw(ax, points, start, offset):
+        if not points:
+            return False
+        idx, stats = zip(*points)
+        mean = np.array([s["mean"] if s["mean"] is not None else np.nan for s in stats], float)
+        low = np.array([s["ci_low"] if s["ci_low"] is not None else np.nan for s in stats], float)
+        high = np.array([s["ci_high"] if s["ci_high"] is not None else np.nan for s in stats],
+                        float)
+        err = np.nan_to_num(np.vstack([mean - low, high - mean]))
+        ax.errorbar(np.array(idx) + offset, mean, yerr=err, fmt="o", capsize=3, ms=4,
+                    color=colors[start], label=START_LABELS[start])
+        return True
+
+    for ax, (key, title) in zip(axes.flat, panels):
+        for j, start in enumerate(STARTS):
+            offset = (j - 0.5) * 0.3
+            points = []
+            for i, c in enumerate(configurations):
+                if key == "contrast":
+                    found = [r["starts"][start]["objective"] for r in contrast_rows
+                             if r["job"].configuration == c and start in r.get("starts", {})]
+                else:
+                    found = [jb.summary[start][key] for jb in study.ok_jobs(c)
+                             if start in jb.summary and jb.summary[start].get(key)]
+                spread = np.linspace(-0.08, 0.08, len(found)) if len(found) > 1 else [0.0]
+                points += [(i + d, s) for d, s in zip(spread, found)]
+            draw(ax, points, start, offset)
+        if key == "contrast":
+            ax.axhline(0.0, color="k", linewidth=0.8)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+        ax.set_xticks(x, ticks, rotation=60, ha="right", fontsize=8)
+        ax.set_xlim(-0.6, len(configurations) - 0.4)
+    for ax in axes.flat:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            axes.flat[0].legend(handles[:2], labels[:2], fontsize=8)
+            break
+    seeds = sorted({j.seed for j in study.ok_jobs() if j.seed is not None})
+    fig.suptitle(
+        f"Sensitivity study (90% intervals; training seed(s) {', '.join(map(str, seeds))}): "
+        f"{study.root.name}"
+    )
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_study(study: Study, out: Path | str, figures: bool = True) -> dict[str, Path]:
+    """Write the tables (and the figure) of ``study`` into ``out``; returns what was written.
+
+    The contrasts are computed here; their problems join :attr:`Study.problems` before the
+    tables are written.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    contrast_rows = contrasts(study)
+    levels_md, levels_csv = level_table(study)
+    contrast_md, contrast_csv = contrast_table(contrast_rows)
+    ok = study.ok_jobs()
+    seeds = sorted({j.eval_seed for j in ok if j.eval_seed is not None})
+    paths = sorted({s["n_paths"] + s["invalid_paths"] for j in ok for s in j.summary.values()})
+    lines = [
+        f"# Sensitivity study: {study.root}",
+        "",
+        f"{len(study.jobs)} job folder(s), {len(ok)} valid; configurations: "
+        f"{len({j.configuration for j in ok})} with results"
+        + (f" of the {len(study.expected)} expected" if study.expected else "")
+        + f". Final evaluation: {', '.join(map(str, paths)) or 'n/a'} common-noise paths per "
+        f"start, eval.seed {', '.join(map(str, seeds)) or 'n/a'}. Every cell: mean "
+        "[90% interval].",
+        "",
+    ]
+    if study.problems:
+        lines += ["## Problems", "", *(f"- {p}" for p in study.problems), ""]
+    if study.notes:
+        lines += ["## Notes", "", *(f"- {n}" for n in study.notes), ""]
+    lines += ["## Table 2: comparative statics", "", levels_md, ""]
+    lines += [
+        "## Paired contrasts against the baseline",
+        "",
+        (
+            "Each configuration minus the baseline on the same common-noise paths (same "
+            "eval.seed and path ids; paths invalid in either run excluded); mean [90% interval] "
+            "of the path differences; pp: percentage points."
+        ),
+        "",
+        contrast_md if contrast_csv else "No contrast (no baseline, or no other configuration).",
+        "",
+    ]
+    written = {"table.md": out / "table.md", "table.csv": out / "table.csv",
+               "contrasts.csv": out / "contrasts.csv"}
+    written["table.md"].write_text("\n".join(lines))
+    _write_csv(written["table.csv"], levels_csv)
+    _write_csv(written["contrasts.csv"], contrast_csv)
+    rows = seed_rows(study)
+    if rows:
+        seeds_md, seeds_csv = seeds_table(rows)
+        written["seeds.md"] = out / "seeds.md"
+        written["seeds.csv"] = out / "seeds.csv"
+        written["seeds.md"].write_text(
+            "# Across-seed variability: " + str(study.root) + "\n\n"
+            "Beside each run's evaluation interval (normal, 90%, over its common-noise paths), "
+            "the mean, standard deviation (ddof=1) and 90% t-interval of the per-seed means "
+            "across training seeds.\n\n" + seeds_md
+        )
+        _write_csv(written["seeds.csv"], seeds_csv)
+    if figures and ok:
+        written["figure"] = plot_study(study, contrast_rows, out / "figures" / "sensitivity.png")
+    return written
+
+
+__all__ = [
+    "BASELINE",
+    "CONFIGURATIONS",
+    "Job",
+    "Study",
+    "between_seeds",
+    "contrast",
+    "find_job_folders",
+    "label_of",
+    "load_study",
+    "write_study",
+]
