@@ -1,15 +1,20 @@
-"""Throughput benchmarks of the simulator stack.
+"""Throughput benchmarks of the simulator stack and of training.
 
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--decisions 160] [--repeats 3] [--warmup 10] [--profile-decisions 20]
         [--seed 2024] [--threads N] [--json PATH]
+    python -m oversight_rl.bench train [--rollouts 3] [--threads N] [--dev] [--json PATH]
+        [Hydra overrides, e.g. algo=ppo]
+
+``train`` is :mod:`oversight_rl.training.timing`: the per-rollout split (simulation, policy,
+updates) and the extrapolation to the configured budget.
 
 ``sim`` runs the pure-AI policy (initial regime AI, ``nu = 0``) through four layers and reports
 path-microsteps per second (paths x microsteps per decision x decisions):
 
     (a) ``Simulator.advance`` in a loop on plain tensors,
     (b) the raw ``TurbulentOversightEnv`` (``env.step`` + ``step_mdp``, fixed action tensor),
-    (c) the transformed env of ``evaluation.make_env`` (filter bank + policy observation) with
+    (c) the transformed env of ``envs.make_env`` (filter bank + policy observation) with
         the ``PureAIPolicy`` call,
     (d) ``Evaluator(...).run(PureAIPolicy())`` end to end (construction included; always a full
         horizon).
@@ -399,7 +404,19 @@ def main(argv: list[str] | None = None) -> None:
     sim.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's)")
     sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     sim.set_defaults(func=bench_sim)
-    args = parser.parse_args(argv)
+    sub.add_parser(
+        "train", add_help=False,
+        help="per-rollout training split and budget extrapolation of a learner "
+             "(the options of python -m oversight_rl.training.timing: --rollouts, --threads, "
+             "--dev, --json and Hydra overrides such as algo=ppo)",
+    )
+    args, rest = parser.parse_known_args(argv)
+    if args.command == "train":
+        from oversight_rl.training import timing  # the training stack only when asked for
+
+        timing.main(rest)
+        return
+    parser.parse_args(argv)  # refuses unknown options of sim
     args.func(args)
 
 

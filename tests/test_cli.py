@@ -206,3 +206,14 @@ def test_tensorboard_logger_or_a_clear_install_message(tmp_path, monkeypatch):
     logger.log({"train/loss": 0.5, "eval/objective": -100.0}, step=1)
     logger.close()
     assert list((tmp_path / "tensorboard").rglob("events.out.tfevents.*"))
+
+
+def test_bench_train_reports_the_split_and_the_extrapolation(tmp_path):
+    out = tmp_path / "train.json"
+    cmd = [sys.executable, "-m", "oversight_rl.bench", "train", "--rollouts", "1", "--json",
+           str(out), "experiment=smoke", "threads=1"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr[-2000:]
+    data = json.loads(out.read_text())
+    assert set(data["per_rollout_s"]) >= {"simulation", "policy", "update", "total"}
+    assert data["settings"]["rollouts"] == 4 and data["extrapolated_s"]["total"] > 0
