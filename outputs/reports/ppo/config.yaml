@@ -34,6 +34,7 @@ env:
     excitation_aa: 0.4
     kernel_rho: 2.0
     kernel_beta: 1.5
+    kernel_fit_step: 0.05
     state_mark_low: 0.1
     state_mark_high: 0.45
     action_mark_low: 0.35
@@ -60,7 +61,7 @@ eval:
   starts:
   - ai_start
   - human_start
-  progress: true
+  progress: false
   dev_paths: 1024
   dev_seed: 1
   dev_interval: 786432
@@ -118,8 +119,8 @@ report:
   path_start: ai_start
   path_candidates: 64
 seed: 0
-resume: null
+resume: /work/regen/ppo
 stop_after_rollouts: null
 checkpoint_every_rollouts: 1
-progress: true
+progress: false
 threads: 1
