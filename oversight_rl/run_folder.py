@@ -59,9 +59,14 @@ def status_line(status: dict) -> str:
     )
 
 
-def write_summary(run_dir: Path, summary: dict[str, dict], status: dict) -> None:
-    """``summary.json``: the run's status at the top, then the statistics of each start."""
-    write_json(Path(run_dir) / "summary.json", {"status": status, **summary})
+def write_summary(
+    run_dir: Path, summary: dict[str, dict], status: dict, configuration: str | None = None
+) -> None:
+    """``summary.json``: the run's status (and its sensitivity configuration, if given) at the
+    top, then the statistics of each start."""
+    head = {"status": status} if configuration is None else {
+        "status": status, "configuration": configuration}
+    write_json(Path(run_dir) / "summary.json", {**head, **summary})
 
 
 def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = False) -> dict:
@@ -75,6 +80,7 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
         raise ValueError(f"{what}: {folder} has no summary.json (not a finished run folder)")
     data = json.loads(path.read_text())
     status = data.pop("status", None)
+    data.pop("configuration", None)
     if status is None:
         raise ValueError(f"{what}: {path} has no run status (written by an older version)")
     if not status["valid"] and not allow_invalid:

@@ -134,6 +134,9 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
     assert summary["ai_start"]["n_paths"] + summary["ai_start"]["invalid_paths"] == 64
     info = json.loads((run / "run_info.json").read_text())
     assert info["status"] == "finished" and info["rollouts"] == 4 and info["transitions"] == 2048
+    # the sensitivity configuration is recorded in both files (baseline multipliers here)
+    assert info["configuration"] == "baseline"
+    assert json.loads((run / "summary.json").read_text())["configuration"] == "baseline"
     assert [h["transitions"] for h in info["dev_history"]] == [1024, 2048]
     best = max(info["dev_history"], key=lambda h: h["value"])
     assert info["best_transitions"] == best["transitions"]

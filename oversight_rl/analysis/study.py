@@ -95,6 +95,11 @@ _IGNORED = re.compile(
 )
 
 
+def configuration_label(params) -> str:
+    """The sensitivity configuration of model parameters (``label_of`` their multipliers)."""
+    return label_of(tuple(getattr(params, name) for name in MULTIPLIERS))
+
+
 def label_of(multipliers: Sequence[float]) -> str:
     """The configuration label of ``(excitation, human cost, switch fee)`` multipliers.
 

@@ -23,6 +23,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from oversight_rl.analysis import report
 from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.analysis.study import configuration_label
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.run_folder import (
     InvalidRunError,
@@ -168,7 +169,7 @@ def final_report(
         records = evaluator.run(policy)
     summary = evaluator.summarise(records)
     status = run_status(summary, settings.eval.max_invalid_fraction)
-    write_summary(run_dir, summary, status)
+    write_summary(run_dir, summary, status, configuration_label(spec.params))
     torch.save(records, run_dir / "final_records.pt")
 
     results = {policy.name: summary}
@@ -270,7 +271,11 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
     trainer, spec = build(cfg, settings, run_dir, resume_step)
     if checkpoint is not None:
         trainer.restore(checkpoint)
-    info = {"method": settings.algo.label, "algo": settings.algo.name}
+    info = {
+        "method": settings.algo.label,
+        "algo": settings.algo.name,
+        "configuration": configuration_label(settings.env.params),
+    }
     with InterruptGuard() as guard:
         trainer.interrupts = guard
         announce(run_dir, f"train {settings.algo.label}")
