@@ -28,10 +28,9 @@ from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.run_folder import (
-    InvalidRunError,
     announce,
+    fail_if_invalid,
     run_metadata,
-    run_status,
     status_line,
     write_json,
     write_summary,
@@ -67,18 +66,16 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     start = time.perf_counter()
     summary = evaluator.summarise(evaluator.run(policy))
     wall = time.perf_counter() - start
-    status = run_status(summary, settings.max_invalid_fraction)
     table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
     log.info("%r: %d common-noise paths per start, seed %d\n%s", policy, settings.paths,
              settings.seed, format_table({s: v for s, v in summary.items()}))
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_summary(run_dir, summary, status)
+    status = write_summary(run_dir, summary, settings.max_invalid_fraction)
     (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
     write_json(run_dir / "run_info.json",
                run_metadata(settings.seed, wall_time_s=wall, status=status))
     log.info("wrote %s (%.1f s)", run_dir / "summary.json", wall)
-    if not status["valid"]:
-        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
+    fail_if_invalid(run_dir, status)
     return summary
 
 

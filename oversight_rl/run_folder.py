@@ -60,13 +60,28 @@ def status_line(status: dict) -> str:
 
 
 def write_summary(
-    run_dir: Path, summary: dict[str, dict], status: dict, configuration: str | None = None
-) -> None:
-    """``summary.json``: the run's status (and its sensitivity configuration, if given) at the
-    top, then the statistics of each start."""
+    run_dir: Path,
+    summary: dict[str, dict],
+    max_invalid_fraction: float,
+    configuration: str | None = None,
+) -> dict:
+    """Judge the run (:func:`run_status`) and write ``summary.json``: the status (and the
+    sensitivity configuration, if given) at the top, then the statistics of each start.
+
+    Returns:
+        The status; pass it to :func:`fail_if_invalid` once the run's other files are written.
+    """
+    status = run_status(summary, max_invalid_fraction)
     head = {"status": status} if configuration is None else {
         "status": status, "configuration": configuration}
     write_json(Path(run_dir) / "summary.json", {**head, **summary})
+    return status
+
+
+def fail_if_invalid(run_dir: Path, status: dict) -> None:
+    """Raise :class:`InvalidRunError` (the command then exits 1) for an invalid run."""
+    if not status["valid"]:
+        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
 
 
 def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = False) -> dict:

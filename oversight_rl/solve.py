@@ -51,10 +51,9 @@ from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.run_folder import (
-    InvalidRunError,
     announce,
+    fail_if_invalid,
     run_metadata,
-    run_status,
     status_line,
     write_json,
     write_summary,
@@ -169,8 +168,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     _write_csv(run_dir / "training_curve.csv", result.curve)
     _write_csv(run_dir / "dev.csv", result.dev)
     write_json(run_dir / "residual_audit.json", audit)
-    status = run_status(summary, eval_settings.max_invalid_fraction)
-    write_summary(run_dir, summary, status)
+    status = write_summary(run_dir, summary, eval_settings.max_invalid_fraction)
     label = LABELS[bench.name]
     table = format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True)
     (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
@@ -182,8 +180,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     write_json(run_dir / "run_info.json", info)
     _print_report(report)
     log.info("wrote %s (%.1f s)", run_dir, wall)
-    if not status["valid"]:
-        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
+    fail_if_invalid(run_dir, status)
     return report
 
 

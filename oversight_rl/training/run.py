@@ -26,12 +26,11 @@ from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.analysis.study import configuration_label
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.run_folder import (
-    InvalidRunError,
     RunInterrupted,
     announce,
+    fail_if_invalid,
     read_summary,
     run_metadata,
-    run_status,
     status_line,
     write_json,
     write_summary,
@@ -168,8 +167,8 @@ def final_report(
     with torch.random.fork_rng(devices=[]):
         records = evaluator.run(policy)
     summary = evaluator.summarise(records)
-    status = run_status(summary, settings.eval.max_invalid_fraction)
-    write_summary(run_dir, summary, status, configuration_label(spec.params))
+    status = write_summary(run_dir, summary, settings.eval.max_invalid_fraction,
+                           configuration_label(spec.params))
     torch.save(records, run_dir / "final_records.pt")
 
     results = {policy.name: summary}
@@ -323,8 +322,7 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                      training_seconds=seconds, **info),
     )
     log.info("wrote %s (%.1f s)", run_dir / "summary.json", info["wall_time_s"])
-    if not status["valid"]:
-        raise InvalidRunError(f"{run_dir}: {status_line(status)}")
+    fail_if_invalid(run_dir, status)
     return summary
 
 
