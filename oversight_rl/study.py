@@ -19,7 +19,8 @@ import logging
 import sys
 from pathlib import Path
 
-from oversight_rl.analysis.study import load_study, write_study
+from oversight_rl.analysis.study import load_study
+from oversight_rl.analysis.study_report import write_study
 from oversight_rl.cli import entry_point
 
 log = logging.getLogger(__name__)
