@@ -101,7 +101,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     """
     eval_settings = structured(EvalConfig, cfg.eval, "eval")
     bench = structured(BenchmarkConfig, cfg.benchmark, "benchmark")
-    scfg = train_cfg = structured(SolveConfig, cfg.solve, "solve")
+    scfg = structured(SolveConfig, cfg.solve, "solve")  # a dgm.train.TrainConfig too
     env_spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
     if scfg.dev_seed == eval_settings.seed:
         raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed; allowed: any other "
@@ -113,7 +113,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     collocation = bench.collocation
     wall_start = time.perf_counter()
 
-    hjb = build_hjb(bench.name, params, recommender, train_cfg.quadrature)
+    hjb = build_hjb(bench.name, params, recommender, scfg.quadrature)
     starts = [s for s in cfg.eval.starts if s in hjb.starts]
     if not starts:
         raise ValueError(f"eval.starts={list(cfg.eval.starts)} has none of the starts of "
@@ -121,7 +121,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     announce(run_dir, f"solve {bench.name}")
     spec = NetworkSpec(bench.name, int(bench.width), int(bench.depth), float(bench.offset))
     with torch.random.fork_rng():
-        torch.manual_seed(train_cfg.seed)
+        torch.manual_seed(scfg.seed)
         values = build_values(hjb, spec, dtype)
     sampler = CollocationSampler(params, hjb.rates, collocation, hjb.with_error, dtype)
     policy = GreedyHJBPolicy(hjb, values, int(bench.deploy_quadrature), name=LABELS[bench.name])
@@ -130,7 +130,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
         return Evaluator(env_spec, paths=paths, seed=seed, starts=starts, progress=False)
 
     dev = evaluator(int(scfg.dev_paths), int(scfg.dev_seed))
-    result = train(hjb, values, sampler, train_cfg, lambda: _valid_means(dev.run(policy)))
+    result = train(hjb, values, sampler, scfg, lambda: _valid_means(dev.run(policy)))
 
     audit_points = sampler.sample(int(scfg.audit_points), None,
                                   torch.Generator().manual_seed(int(scfg.audit_seed)))
@@ -151,8 +151,8 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
         "residual_rmse": {r: a["rmse"] for r, a in audit.items()},
         "selected_update": result.best_update,
         "selected_dev_score": result.best_score,
-        "updates": train_cfg.updates,
-        "batch_size": train_cfg.batch_size,
+        "updates": scfg.updates,
+        "batch_size": scfg.batch_size,
         "eval": {"paths": int(cfg.eval.paths), "seed": int(cfg.eval.seed)},
         "dev": {"paths": int(scfg.dev_paths), "seed": int(scfg.dev_seed)},
         "seconds_per_update": result.seconds_per_update,
@@ -173,7 +173,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     table = format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True)
     (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
     # "method" labels the run in the training report's comparison (train report.compare=[...])
-    info = run_metadata(int(cfg.eval.seed), wall_time_s=wall, train_seed=train_cfg.seed,
+    info = run_metadata(int(cfg.eval.seed), wall_time_s=wall, train_seed=scfg.seed,
                         method=label, benchmark=bench.name, status=status)
     report["command"] = info["command"]
     write_json(run_dir / "benchmark.json", report)

@@ -80,11 +80,9 @@ class EnvSpec:
             object.__setattr__(self, "recommender", NominalRecommender(self.params))
 
     @classmethod
-    def from_config(cls, cfg, recommender: NominalRecommender | None = None) -> EnvSpec:
-        """The spec of a composed ``env`` config (an :class:`EnvConfig` or its DictConfig)."""
-        params = cfg.params if isinstance(cfg.params, ModelParams) else ModelParams(**cfg.params)
-        return cls(params, torch_dtype(cfg.dtype), str(cfg.device), int(cfg.max_reported_incidents),
-                   recommender)
+    def from_config(cls, cfg: EnvConfig, recommender: NominalRecommender | None = None) -> EnvSpec:
+        """The spec of a validated ``env`` config."""
+        return cls(cfg.params, cfg.dtype, cfg.device, cfg.max_reported_incidents, recommender)
 
 
 def make_env(
