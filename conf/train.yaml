@@ -1,4 +1,4 @@
-# python -m oversight_rl.train [algo=hawkes_ppo|ppo] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
+# python -m oversight_rl.train [algo=hawkes_ppo|ppo|hawkes_sac|sac|hawkes_ddpg|ddpg] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
 #   resume=<run folder>   continue an interrupted run where its last checkpoint stopped
 defaults:
   - env: baseline
@@ -14,8 +14,10 @@ defaults:
 
 seed: 0                         # training seed: initial weights, exploration, training paths
 resume: null                    # a run folder (or checkpoint file) to continue
-stop_after_rollouts: null       # stop (resumably) after this many rollouts in total
-checkpoint_every_rollouts: 1    # rollouts between resumable checkpoints (checkpoints/last.pt)
+stop_after_transitions: null    # stop (resumably) after this many transitions in total
+checkpoint_interval: 786432     # transitions between resumable checkpoints (checkpoints/last.pt;
+                                # also written at the end, at a stop and at a Ctrl-C)
+log_interval: 32768             # transitions between logged training metrics (their averages)
 progress: true
 threads: 1                      # torch intra-op threads (null: torch's default). One thread is
                                 # robust on a shared 2-core machine: with 2 threads, any other

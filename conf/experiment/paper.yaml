@@ -1,10 +1,10 @@
 # @package _global_
-# The paper budget (docs/model.md section 7.1): 480 rollouts of 1,024 paths x 32 decisions = 15,728,640
-# transitions; development evaluation every 786,432 transitions on 1,024 paths per start; final
-# report on 4,096 fresh common-noise paths per start.
+# The paper budget for every learner (docs/model.md sections 7 and 8): 15,728,640 transitions of
+# 1,024 parallel paths (PPO: 480 rollouts of 32 decisions; the off-policy learners: 15,360 vector
+# steps); development evaluation every 786,432 transitions on 1,024 paths per start; final report
+# on 4,096 fresh common-noise paths per start; minibatches of 4,096.
 collector:
   envs: 1024
-  decisions_per_rollout: 32
   total_transitions: 15728640
 eval:
   paths: 4096

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 
-from oversight_rl.algorithms.base import Learner
+from oversight_rl.algorithms.base import AlgoConfig, Learner
+from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
+from oversight_rl.algorithms.sac import SAC, SACConfig
 from oversight_rl.checks import structured
 from oversight_rl.models.actor_critic import ModelConfig
 
-LEARNERS = {"ppo": (PPOConfig, PPO)}  # algo.learner -> (config schema, learner class)
+# algo.learner -> (config schema, learner class); each schema extends AlgoConfig
+LEARNERS = {"ppo": (PPOConfig, PPO), "sac": (SACConfig, SAC), "ddpg": (DDPGConfig, DDPG)}
 
 
 def make_learner(
@@ -34,4 +37,15 @@ def make_learner(
     )
 
 
-__all__ = ["LEARNERS", "PPO", "Learner", "PPOConfig", "make_learner"]
+__all__ = [
+    "DDPG",
+    "LEARNERS",
+    "PPO",
+    "SAC",
+    "AlgoConfig",
+    "DDPGConfig",
+    "Learner",
+    "PPOConfig",
+    "SACConfig",
+    "make_learner",
+]

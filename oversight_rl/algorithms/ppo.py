@@ -28,6 +28,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
+from oversight_rl.algorithms.base import AlgoConfig
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
@@ -35,7 +36,7 @@ from oversight_rl.models.actor_critic import (
     make_actor,
     make_critic,
 )
-from oversight_rl.training.schedule import cosine_factor
+from oversight_rl.training.schedule import set_learning_rates
 
 TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
 LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
@@ -54,37 +55,24 @@ LOSS_METRICS = (
 
 
 @dataclass
-class PPOConfig:
-    """Hyper-parameters of PPO (docs/model.md section 7.1); the schema of the Hydra ``algo`` group.
+class PPOConfig(AlgoConfig):
+    """Hyper-parameters of PPO (docs/model.md section 7.1) beside the :class:`AlgoConfig` ones.
 
-    ``name`` is the algo choice (``hawkes_ppo``, ``ppo``), ``label`` the method's name in tables
-    and figures, ``filters`` whether the learner sees the Hawkes filter bank. The learning-rate
-    factor is 1 up to ``lr_decay_start`` transitions, then a cosine down to ``lr_final_factor`` at
-    ``lr_decay_end``, then constant.
+    ``rollout_decisions`` (32) is the rollout length.
     """
 
-    name: str = "hawkes_ppo"
-    label: str = "Hawkes-PPO"
-    learner: str = "ppo"
-    filters: bool = True
     clip_epsilon: float = 0.2
     entropy_coeff: float = 0.003
     critic_coeff: float = 0.5
     gamma: float = 1.0
     lmbda: float = 0.95
-    reward_scale: float = 50.0
     standardize_advantage: bool = True
     epochs: int = 4
-    minibatch_size: int = 4096
-    actor_lr: float = 3e-4
-    critic_lr: float = 5e-4
     actor_max_grad_norm: float = 1.0
     critic_max_grad_norm: float = 5.0
-    lr_decay_start: int = 3_932_160
-    lr_decay_end: int = 11_796_480
-    lr_final_factor: float = 0.1
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         check_ppo_config(self)
 
 
@@ -96,14 +84,9 @@ def check_ppo_config(cfg: PPOConfig) -> None:
     check_range("algo.critic_coeff", cfg.critic_coeff, 0.0, low_open=True)
     check_range("algo.gamma", cfg.gamma, 0.0, 1.0, low_open=True)
     check_range("algo.lmbda", cfg.lmbda, 0.0, 1.0)
-    check_range("algo.reward_scale", cfg.reward_scale, 0.0, low_open=True)
-    for name in ("actor_lr", "critic_lr", "actor_max_grad_norm", "critic_max_grad_norm"):
+    for name in ("actor_max_grad_norm", "critic_max_grad_norm"):
         check_range(f"algo.{name}", getattr(cfg, name), 0.0, low_open=True)
-    for name in ("epochs", "minibatch_size"):
-        check_range(f"algo.{name}", getattr(cfg, name), 1, integer=True)
-    check_range("algo.lr_decay_start", cfg.lr_decay_start, 0)
-    check_range("algo.lr_decay_end", cfg.lr_decay_end, cfg.lr_decay_start, low_open=True)
-    check_range("algo.lr_final_factor", cfg.lr_final_factor, 0.0, 1.0, low_open=True)
+    check_range("algo.epochs", cfg.epochs, 1, integer=True)
 
 
 class PPO:
@@ -194,12 +177,10 @@ class PPO:
 
     def set_learning_rates(self, transitions: int) -> float:
         """Set both optimisers' learning rates for position ``transitions``; returns ``c(n)``."""
-        c = self.config
-        factor = cosine_factor(transitions, c.lr_decay_start, c.lr_decay_end, c.lr_final_factor)
-        for optim, base in ((self.actor_optim, c.actor_lr), (self.critic_optim, c.critic_lr)):
-            for group in optim.param_groups:
-                group["lr"] = base * factor
-        return factor
+        return set_learning_rates(
+            self.config, transitions,
+            ((self.actor_optim, self.config.actor_lr), (self.critic_optim, self.config.critic_lr)),
+        )
 
     def update(self, rollout: TensorDictBase, transitions: int) -> dict[str, float]:
         """GAE, then ``epochs`` passes of shuffled minibatches (see the module docstring).
@@ -263,9 +244,15 @@ class PPO:
             "critic_optim": self.critic_optim.state_dict(),
         }
 
+    def policy_state_dict(self) -> dict:
+        return {"actor": self.actor.state_dict()}
+
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        if "actor_optim" in state:
+        if "critic" in state:  # a full state, not a policy-only one
+            self.critic.load_state_dict(state["critic"])
             self.actor_optim.load_state_dict(state["actor_optim"])
             self.critic_optim.load_state_dict(state["critic_optim"])
+
+    def before_collect(self, transitions: int, total: int) -> None:
+        """Nothing to do between PPO's rollouts."""

@@ -114,7 +114,13 @@ def latent_to_controls(latent: torch.Tensor, high: torch.Tensor) -> torch.Tensor
         >>> latent_to_controls(torch.tensor([0.0, 0.0, math.atanh(-0.95)]), high)
         tensor([0.5000, 0.5000, 0.1000])
     """
-    return (1.0 + torch.tanh(latent)) * 0.5 * high
+    return normalised_to_controls(torch.tanh(latent), high)
+
+
+def normalised_to_controls(normalised: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """Physical controls ``u_j = high_j (1 + v_j) / 2`` of normalised controls ``v in [-1, 1]``
+    (the off-policy learners' action coordinates)."""
+    return (1.0 + normalised) * 0.5 * high
 
 
 def controls_log_prob(latent: torch.Tensor, latent_log_prob: torch.Tensor, high: torch.Tensor):
@@ -174,6 +180,47 @@ def _activation(cfg: ModelConfig) -> type[nn.Module]:
     return ACTIVATIONS[cfg.activation]
 
 
+def initial_mean_bias(cfg: ModelConfig, control_high: Sequence[float]) -> torch.Tensor:
+    """The actor's output bias that puts the initial controls at the configured centres:
+    ``atanh(2 u_j / u_max_j - 1)`` (``nu`` near 0.1 gives ``atanh(-0.95)``)."""
+    check_model_controls(cfg, control_high)
+    high = torch.as_tensor(control_high, dtype=torch.float64)
+    inits = torch.tensor(
+        [cfg.action_init, cfg.effort_init, cfg.switch_rate_init], dtype=torch.float64
+    )
+    return torch.atanh(2.0 * inits / high - 1.0)
+
+
+def routed_mlps(cfg: ModelConfig, in_features: int, out_features: int, output_gain: float,
+                output_bias: float | torch.Tensor = 0.0) -> RegimeRouted:
+    """One :func:`orthogonal_mlp` of the model config per regime."""
+    return RegimeRouted.build(
+        N_REGIMES,
+        lambda: orthogonal_mlp(
+            in_features, out_features, cfg.hidden, _activation(cfg), cfg.hidden_gain,
+            output_gain, output_bias,
+        ),
+    )
+
+
+def gaussian_params(cfg: ModelConfig, observation_dim: int, control_high: Sequence[float]):
+    """The routed networks writing the Gaussian's ``"loc"`` and ``"scale"`` (PPO's latent,
+    SAC's pre-tanh Gaussian), initialised at the configured control centres."""
+    bias = torch.cat(
+        [
+            initial_mean_bias(cfg, control_high),
+            torch.full((N_CONTROLS,), float(cfg.log_std_init), dtype=torch.float64),
+        ]
+    )
+    routed = routed_mlps(cfg, observation_dim, 2 * N_CONTROLS, cfg.actor_output_gain,
+                         bias.float())
+    return TensorDictModule(
+        RoutedGaussianParams(routed, cfg.log_std_min, cfg.log_std_max),
+        in_keys=list(OBSERVATION_KEYS),
+        out_keys=["loc", "scale"],
+    )
+
+
 def make_actor(cfg: ModelConfig, observation_dim: int, control_high: Sequence[float]):
     """The routed squashed-Gaussian actor.
 
@@ -192,32 +239,7 @@ def make_actor(cfg: ModelConfig, observation_dim: int, control_high: Sequence[fl
         ...     policy(td)["action"][0]
         tensor([0.5000, 0.5000, 0.1000])
     """
-    check_model_controls(cfg, control_high)
-    high = torch.as_tensor(control_high, dtype=torch.float64)
-    inits = torch.tensor(
-        [cfg.action_init, cfg.effort_init, cfg.switch_rate_init], dtype=torch.float64
-    )
-    mean_bias = torch.atanh(2.0 * inits / high - 1.0)
-    bias = torch.cat(
-        [mean_bias, torch.full((N_CONTROLS,), float(cfg.log_std_init), dtype=torch.float64)]
-    )
-    routed = RegimeRouted.build(
-        N_REGIMES,
-        lambda: orthogonal_mlp(
-            observation_dim,
-            2 * N_CONTROLS,
-            cfg.hidden,
-            _activation(cfg),
-            cfg.hidden_gain,
-            cfg.actor_output_gain,
-            bias.float(),
-        ),
-    )
-    params = TensorDictModule(
-        RoutedGaussianParams(routed, cfg.log_std_min, cfg.log_std_max),
-        in_keys=list(OBSERVATION_KEYS),
-        out_keys=["loc", "scale"],
-    )
+    params = gaussian_params(cfg, observation_dim, control_high)
     actor = ProbabilisticActor(
         params,
         in_keys=["loc", "scale"],
@@ -244,12 +266,7 @@ def make_critic(cfg: ModelConfig, observation_dim: int) -> ValueOperator:
         >>> critic(td)["state_value"].shape
         torch.Size([3, 1])
     """
-    routed = RegimeRouted.build(
-        N_REGIMES,
-        lambda: orthogonal_mlp(
-            observation_dim, 1, cfg.hidden, _activation(cfg), cfg.hidden_gain, cfg.value_output_gain
-        ),
-    )
+    routed = routed_mlps(cfg, observation_dim, 1, cfg.value_output_gain)
     return ValueOperator(routed, in_keys=list(OBSERVATION_KEYS), out_keys=["state_value"])
 
 

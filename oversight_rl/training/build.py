@@ -29,10 +29,7 @@ def build(
     observation_dim = int(env.observation_spec["observation"].shape[-1])
     learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params))
     collector = RolloutCollector(
-        env,
-        learner.collection_policy,
-        settings.collector.decisions_per_rollout,
-        learner.rollout_keys,
+        env, learner.collection_policy, settings.algo.rollout_decisions, learner.rollout_keys
     )
     dev = Evaluator(
         spec,
@@ -57,9 +54,10 @@ def build(
         dev,
         logger,
         run_dir,
-        settings.collector.rollouts,
+        settings.collector.total_transitions,
         settings.eval.dev_interval,
-        settings.checkpoint_every_rollouts,
+        settings.checkpoint_interval,
+        settings.log_interval,
         header,
         settings.progress,
         final_paths=settings.eval.paths,

@@ -56,7 +56,7 @@ class RolloutCollector:
     ) -> None:
         if decisions < 1:
             raise ValueError(
-                f"collector.decisions_per_rollout={decisions} is out of range; "
+                f"algo.rollout_decisions={decisions} is out of range; "
                 "allowed: integers >= 1"
             )
         self.env, self.policy, self.decisions = env, policy, int(decisions)

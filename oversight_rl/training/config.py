@@ -16,7 +16,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from oversight_rl.algorithms import LEARNERS
-from oversight_rl.algorithms.ppo import PPOConfig
+from oversight_rl.algorithms.base import AlgoConfig
 from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.checks import check_range, structured
 from oversight_rl.envs.factory import EnvConfig
@@ -29,11 +29,11 @@ from oversight_rl.training.loggers import LoggerConfig
 
 @dataclass
 class CollectorConfig:
-    """Data collection: parallel environments (half Human, half AI starts), decisions per
-    rollout and the training budget in transitions (rollouts = ceil(budget / rollout size))."""
+    """Data collection: parallel environments (half Human, half AI starts) and the training
+    budget in transitions (a whole number of update rounds of ``envs x algo.rollout_decisions``,
+    checked with the algo settings)."""
 
     envs: int = 1024
-    decisions_per_rollout: int = 32
     total_transitions: int = 15_728_640
 
     def __post_init__(self) -> None:
@@ -43,24 +43,8 @@ class CollectorConfig:
                 f"collector.envs={self.envs} is out of range; allowed: even integers >= 2 "
                 "(exactly half Human starts and half AI starts)"
             )
-        check_range("collector.decisions_per_rollout", self.decisions_per_rollout, 1, integer=True)
-        size = self.rollout_size
-        check_range("collector.total_transitions", self.total_transitions, size, integer=True)
-        if self.total_transitions % size:
-            low = self.total_transitions // size * size
-            raise ValueError(
-                f"collector.total_transitions={self.total_transitions} is not a whole number of "
-                f"rollouts of collector.envs x collector.decisions_per_rollout = {size}; "
-                f"allowed: multiples of {size} (e.g. {low} or {low + size})"
-            )
-
-    @property
-    def rollout_size(self) -> int:
-        return self.envs * self.decisions_per_rollout
-
-    @property
-    def rollouts(self) -> int:
-        return -(-self.total_transitions // self.rollout_size)
+        check_range("collector.total_transitions", self.total_transitions, self.envs,
+                    integer=True)
 
 
 @dataclass
@@ -128,15 +112,16 @@ class TrainSettings:
     """A validated training config, as typed objects."""
 
     env: EnvConfig
-    algo: PPOConfig
+    algo: AlgoConfig
     model: ModelConfig
     collector: CollectorConfig
     eval: TrainEvalConfig
     logger: LoggerConfig
     report: ReportConfig
     seed: int
-    stop_after_rollouts: int | None
-    checkpoint_every_rollouts: int
+    stop_after_transitions: int | None
+    checkpoint_interval: int
+    log_interval: int
     threads: int | None
     progress: bool
 
@@ -151,6 +136,38 @@ def training_schemas() -> list[tuple[str, str, type]]:
         ("logger", "logger_schema", LoggerConfig),
         ("report", "default", ReportConfig),
     ]
+
+
+def check_budget(algo: AlgoConfig, collector: CollectorConfig) -> None:
+    """The budget is a whole number of update rounds, and every minibatch can be drawn: from
+    one rollout (on-policy) or from the replay after the warm-up (off-policy)."""
+    size = collector.envs * algo.rollout_decisions
+    total = collector.total_transitions
+    if total < size or total % size:
+        low = max(total // size, 1) * size
+        raise ValueError(
+            f"collector.total_transitions={total} is not a whole number of update rounds of "
+            f"collector.envs x algo.rollout_decisions = {size}; allowed: multiples of {size} "
+            f"(e.g. {low} or {low + size})"
+        )
+    if algo.on_policy:
+        if algo.minibatch_size > size:
+            raise ValueError(
+                f"algo.minibatch_size={algo.minibatch_size} is out of range; allowed: [1, {size}] "
+                "(the rollout size collector.envs x algo.rollout_decisions)"
+            )
+        return
+    warm = algo.warmup_steps * collector.envs
+    if algo.minibatch_size > warm:
+        raise ValueError(
+            f"algo.minibatch_size={algo.minibatch_size} is out of range; allowed: [1, {warm}] "
+            "(the replay after the warm-up: algo.warmup_steps x collector.envs transitions)"
+        )
+    if algo.warmup_steps >= total // collector.envs:
+        raise ValueError(
+            f"algo.warmup_steps={algo.warmup_steps} is out of range; allowed: fewer than the "
+            f"budget's {total // collector.envs} vector steps"
+        )
 
 
 def check_comparable(folder: Path, paths: int) -> None:
@@ -186,12 +203,7 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     }  # a resumed run's saved config is a plain mapping: give it its schemas again
     groups = {name: structured(schema, cfg[name], name) for name, schema in schemas.items()}
     algo, collector, evaluation = groups["algo"], groups["collector"], groups["eval"]
-    if algo.minibatch_size > collector.rollout_size:
-        raise ValueError(
-            f"algo.minibatch_size={algo.minibatch_size} is out of range; "
-            f"allowed: [1, {collector.rollout_size}] "
-            "(the rollout size collector.envs x collector.decisions_per_rollout)"
-        )
+    check_budget(algo, collector)
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
     seed = cfg.seed
@@ -204,19 +216,21 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
             )
     for other in groups["report"].compare:
         check_comparable(Path(other), evaluation.paths)
-    stop = cfg.get("stop_after_rollouts")
+    stop = cfg.get("stop_after_transitions")
     if stop is not None:
-        check_range("stop_after_rollouts", stop, 1, integer=True)
-    every = cfg.get("checkpoint_every_rollouts", 1)
-    check_range("checkpoint_every_rollouts", every, 1, integer=True)
+        check_range("stop_after_transitions", stop, 1, integer=True)
+    intervals = {}
+    for name in ("checkpoint_interval", "log_interval"):
+        intervals[name] = cfg.get(name)
+        check_range(name, intervals[name], 1, integer=True)
     threads = cfg.get("threads")
     if threads is not None:
         check_range("threads", threads, 1, integer=True)
     return TrainSettings(
         **groups,
         seed=seed,
-        stop_after_rollouts=stop,
-        checkpoint_every_rollouts=every,
+        stop_after_transitions=stop,
+        **intervals,
         threads=threads,
         progress=bool(cfg.get("progress", True)),
     )

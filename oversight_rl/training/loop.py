@@ -1,18 +1,22 @@
 """The training loop every learner shares: collect, update, evaluate, select, checkpoint, log.
 
-:class:`Trainer` alternates :meth:`RolloutCollector.rollout` and ``learner.update`` until the
-budget is spent. Every ``dev_interval`` transitions (and after the last rollout) it evaluates
-the learner's deterministic policy on the development paths and keeps the checkpoint with the
-best equal-weight mean of the start values. After every ``checkpoint_every_rollouts`` rollouts
-it writes a resumable checkpoint, so that a run stopped after rollout ``k`` and resumed is
-identical, bit for bit, to an uninterrupted one (the development evaluation runs under
-``torch.random.fork_rng``, so it never moves the training RNG). A progress bar shows
+:class:`Trainer` runs update *rounds* until the budget of transitions is spent: the per-step
+hook ``learner.before_collect``, one :meth:`RolloutCollector.rollout` of
+``algo.rollout_decisions`` decisions (PPO: a 32-decision rollout; the off-policy learners: one
+vector step) and ``learner.update``. Every cadence counts transitions: every ``dev_interval``
+transitions (and after the last round) it evaluates the learner's deterministic policy on the
+development paths and writes the policy-only ``best.pt`` when the equal-weight mean of the
+start values improves; every ``checkpoint_interval`` transitions (and at the end, a stop or a
+Ctrl-C) it writes the full resumable ``last.pt``, so that a run stopped after round ``k`` and
+resumed is identical, bit for bit, to an uninterrupted one (the development evaluation runs
+under ``torch.random.fork_rng``, so it never moves the training RNG); every ``log_interval``
+transitions it logs the metrics averaged since the last log. A progress bar shows
 transitions, rate, the latest development value and an ETA (:func:`eta_seconds`) that counts
-the remaining rollouts, the remaining development evaluations and the final evaluation; metrics
+the remaining rounds, the remaining development evaluations and the final evaluation; metrics
 go to the run's logger under ``train/``, ``eval/`` and ``time/``.
 
 Ctrl-C during training (an :class:`InterruptGuard` installed by the caller) lets the current
-rollout finish, runs what is due after it (development evaluation, checkpoint), writes
+round finish, runs what is due after it (development evaluation, checkpoint), writes
 ``last.pt`` there and stops with ``TrainResult.interrupted``: a resumable point. A second Ctrl-C,
 or one during a development evaluation that no earlier Ctrl-C made necessary, raises
 ``KeyboardInterrupt`` at once; the run then resumes from its last checkpoint.
@@ -24,6 +28,7 @@ import logging
 import signal
 import threading
 import time
+from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,10 +48,10 @@ log = logging.getLogger(__name__)
 
 
 def remaining_dev_evals(
-    transitions: int, next_dev: int, interval: int, total: int, rollout_size: int
+    transitions: int, next_dev: int, interval: int, total: int, round_size: int
 ) -> int:
-    """How many development evaluations the loop still runs: one whenever a rollout reaches
-    ``next_dev`` (which then moves on by whole intervals) and one after the last rollout.
+    """How many development evaluations the loop still runs: one whenever a round reaches
+    ``next_dev`` (which then moves on by whole intervals) and one after the last round.
 
     Examples:
         >>> remaining_dev_evals(0, 1024, 1024, 2048, 512)
@@ -58,7 +63,7 @@ def remaining_dev_evals(
     """
     count = 0
     while transitions < total:
-        transitions += rollout_size
+        transitions += round_size
         if transitions >= next_dev or transitions >= total:
             count += 1
             while next_dev <= transitions:
@@ -125,7 +130,7 @@ class InterruptGuard:
     def _handle(self, signum, frame) -> None:
         if self.deferring and not self.requested:
             self.requested = True
-            log.info("Ctrl-C: stopping at the end of this rollout (Ctrl-C again to stop now)")
+            log.info("Ctrl-C: stopping at the end of this round (Ctrl-C again to stop now)")
             return
         raise KeyboardInterrupt
 
@@ -134,8 +139,10 @@ class InterruptGuard:
 class LoopState:
     """Where the loop stands (saved in every checkpoint)."""
 
-    rollouts: int = 0
+    rounds: int = 0
     transitions: int = 0
+    next_checkpoint: int = 0
+    next_log: int = 0
     next_dev: int = 0
     best_value: float = float("-inf")
     best_transitions: int = -1
@@ -160,17 +167,18 @@ def dev_value(summary: dict[str, dict]) -> float:
 
 
 class Trainer:
-    """Runs a learner for a budget of rollouts.
+    """Runs a learner for a budget of transitions.
 
     Args:
         learner: the learner (see :class:`~oversight_rl.algorithms.base.Learner`).
-        collector: collects rollouts with ``learner.collection_policy``.
+        collector: collects rounds with ``learner.collection_policy``.
         dev_evaluator: the development evaluator (its seed and paths select the checkpoint).
         logger: the metric sink.
         run_dir: the run folder (checkpoints go to ``run_dir/checkpoints``).
-        rollouts: the budget in rollouts.
+        total_transitions: the budget (a whole number of rounds).
         dev_interval: transitions between development evaluations.
-        checkpoint_every: rollouts between ``last.pt`` checkpoints.
+        checkpoint_interval: transitions between ``last.pt`` checkpoints.
+        log_interval: transitions between logged training metrics.
         header: entries stored in every checkpoint besides the loop's own (the composed config,
             observation size, control bounds).
         progress: show the progress bar.
@@ -185,9 +193,10 @@ class Trainer:
         dev_evaluator: Evaluator,
         logger: MetricLogger,
         run_dir: Path,
-        rollouts: int,
+        total_transitions: int,
         dev_interval: int,
-        checkpoint_every: int = 1,
+        checkpoint_interval: int,
+        log_interval: int,
         header: dict[str, Any] | None = None,
         progress: bool = True,
         final_paths: int | None = None,
@@ -200,23 +209,33 @@ class Trainer:
             logger,
         )
         self.run_dir = Path(run_dir)
-        self.rollouts, self.dev_interval = int(rollouts), int(dev_interval)
-        self.checkpoint_every, self.header, self.progress = (
-            int(checkpoint_every),
-            header or {},
-            progress,
+        self.total = int(total_transitions)
+        self.round_size = collector.batch_size * collector.decisions
+        if self.total % self.round_size:
+            raise ValueError(
+                f"the budget of {self.total} transitions is not a whole number of rounds of "
+                f"{self.round_size}"
+            )
+        self.dev_interval = int(dev_interval)
+        self.checkpoint_interval, self.log_interval = int(checkpoint_interval), int(log_interval)
+        self.header, self.progress = header or {}, progress
+        self.state = LoopState(
+            next_dev=self.dev_interval,
+            next_checkpoint=self.checkpoint_interval,
+            next_log=self.log_interval,
         )
-        self.state = LoopState(next_dev=self.dev_interval)
         self.best_path = self.run_dir / "checkpoints" / "best.pt"
         self.last_path = self.run_dir / "checkpoints" / "last.pt"
         self.final_paths, self.final_benchmarks = final_paths, int(final_benchmarks)
         self.interrupts = InterruptGuard()  # inert unless entered (see train)
         self.saved_transitions: int | None = None  # transitions of the latest last.pt
         self._timing = {"train_seconds": 0.0, "train_transitions": 0, "dev_seconds": None}
+        self._sums: dict[str, float] = defaultdict(float)  # metrics since the last log
+        self._counts: dict[str, int] = defaultdict(int)
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, Any]:
-        """The full resumable state."""
+        """The full resumable state (``last.pt``)."""
         return {
             **self.header,
             "learner": self.learner.state_dict(),
@@ -235,9 +254,21 @@ class Trainer:
         self.saved_transitions = self.state.transitions
         torch.set_rng_state(checkpoint["rng"]["torch"])
 
+    def policy_checkpoint(self) -> dict[str, Any]:
+        """What evaluation needs (``best.pt``): the header, the deployed policy's networks and
+        where it was selected."""
+        s = self.state
+        return {
+            **self.header,
+            "learner": self.learner.policy_state_dict(),
+            "selected": {"transitions": s.transitions, "dev_value": s.best_value},
+        }
+
     def _save(self, path: Path) -> None:
         t0 = time.perf_counter()
-        save_checkpoint(path, self.checkpoint())
+        save_checkpoint(
+            path, self.policy_checkpoint() if path == self.best_path else self.checkpoint()
+        )
         self.state.seconds["checkpoint"] += time.perf_counter() - t0
         if path == self.last_path:
             self.saved_transitions = self.state.transitions
@@ -245,13 +276,12 @@ class Trainer:
     # ------------------------------------------------------------------ progress
     def eta(self) -> float | None:
         """Seconds still needed (training, development evaluations, final evaluation), from
-        this session's measured rates; None before the first rollout."""
+        this session's measured rates; None before the first round."""
         t = self._timing
         if not t["train_transitions"]:
             return None
         per_transition = t["train_seconds"] / t["train_transitions"]
-        size = self.collector.batch_size * self.collector.decisions
-        total = self.rollouts * size
+        size, total = self.round_size, self.total
         dev_seconds = t["dev_seconds"]
         if dev_seconds is None:  # none yet: the dev paths at the collection rate (no update)
             s = self.state.seconds
@@ -281,11 +311,11 @@ class Trainer:
 
     # ------------------------------------------------------------------ the loop
     def run(self, stop_after: int | None = None) -> TrainResult:
-        """Train until the budget is spent (or until ``stop_after`` rollouts in total)."""
-        size = self.collector.batch_size * self.collector.decisions
+        """Train until the budget is spent (or until ``stop_after`` transitions in total)."""
+        size, s = self.round_size, self.state
         bar = tqdm(
-            total=self.rollouts * size,
-            initial=self.state.transitions,
+            total=self.total,
+            initial=s.transitions,
             unit="transition",
             unit_scale=True,
             dynamic_ncols=True,
@@ -299,21 +329,23 @@ class Trainer:
         guard = self.interrupts
         guard.deferring = True
         try:
-            while self.state.rollouts < self.rollouts:
-                if stop_after is not None and self.state.rollouts >= stop_after:
+            while s.transitions < self.total:
+                if stop_after is not None and s.transitions >= stop_after:
                     stopped = True
                     break
                 if guard.requested:
                     interrupted = True
-                    if self.saved_transitions != self.state.transitions:
+                    if self.saved_transitions != s.transitions:
                         self._save(self.last_path)
                     break
                 t0 = time.perf_counter()
-                self._rollout()
+                self._round()
                 self._timing["train_seconds"] += time.perf_counter() - t0
                 self._timing["train_transitions"] += size
-                last = self.state.rollouts == self.rollouts
-                if self.state.transitions >= self.state.next_dev or last:
+                last = s.transitions >= self.total
+                if s.transitions >= s.next_log or last:
+                    self._log()
+                if s.transitions >= s.next_dev or last:
                     # a Ctrl-C during an evaluation that no earlier Ctrl-C asked to finish
                     # stops at once (the run then resumes from its last checkpoint)
                     guard.deferring = guard.requested
@@ -321,46 +353,54 @@ class Trainer:
                     self._develop()
                     self._timing["dev_seconds"] = time.perf_counter() - t0
                     guard.deferring = True
-                if (
-                    last
-                    or self.state.rollouts % self.checkpoint_every == 0
-                    or (stop_after is not None and self.state.rollouts >= stop_after)
-                ):
+                due = s.transitions >= s.next_checkpoint
+                while s.next_checkpoint <= s.transitions:
+                    s.next_checkpoint += self.checkpoint_interval
+                if last or due or (stop_after is not None and s.transitions >= stop_after):
                     self._save(self.last_path)
                 self._postfix(bar)
                 bar.update(size)
-            interrupted = interrupted or (guard.requested and self.state.rollouts < self.rollouts)
+            interrupted = interrupted or (guard.requested and s.transitions < self.total)
         finally:
             guard.deferring = False
             bar.close()
-        return TrainResult(self.state, self.best_path, self.last_path, stopped, interrupted)
+        return TrainResult(s, self.best_path, self.last_path, stopped, interrupted)
 
-    def _rollout(self) -> None:
+    def _round(self) -> None:
+        """The per-step hook, one collection round and the learner's update."""
         s = self.state
+        self.learner.before_collect(s.transitions, self.total)
         sim0, pol0 = self.collector.seconds["simulation"], self.collector.seconds["policy"]
         data, stats = self.collector.rollout()
         t0 = time.perf_counter()
         metrics = self.learner.update(data, s.transitions)
         update = time.perf_counter() - t0
         s.transitions += data.numel()
-        s.rollouts += 1
+        s.rounds += 1
         s.seconds["simulation"] = self.collector.seconds["simulation"]
         s.seconds["policy"] = self.collector.seconds["policy"]
         s.seconds["update"] += update
-        rollout_seconds = {
-            "simulation": self.collector.seconds["simulation"] - sim0,
-            "policy": self.collector.seconds["policy"] - pol0,
-            "update": update,
+        rows = {
+            **{f"train/{k}": v for k, v in {**stats, **metrics}.items()},
+            "time/round_simulation": self.collector.seconds["simulation"] - sim0,
+            "time/round_policy": self.collector.seconds["policy"] - pol0,
+            "time/round_update": update,
         }
-        self.logger.log(
-            {
-                **{f"train/{k}": v for k, v in {**stats, **metrics}.items()},
-                "train/rollouts": s.rollouts,
-                **{f"time/rollout_{k}": v for k, v in rollout_seconds.items()},
-                **{f"time/{k}": v for k, v in s.seconds.items()},
-            },
-            step=s.transitions,
-        )
+        for key, value in rows.items():
+            self._sums[key] += float(value)
+            self._counts[key] += 1
+
+    def _log(self) -> None:
+        """The training metrics averaged over the rounds since the last log."""
+        s = self.state
+        while s.next_log <= s.transitions:
+            s.next_log += self.log_interval
+        rows = {k: v / self._counts[k] for k, v in self._sums.items()}
+        rows["train/rounds"] = s.rounds
+        rows.update({f"time/{k}": v for k, v in s.seconds.items()})
+        self.logger.log(rows, step=s.transitions)
+        self._sums.clear()
+        self._counts.clear()
 
     def _develop(self) -> float:
         """Development evaluation; saves ``best.pt`` on improvement. Returns the value."""

@@ -40,7 +40,7 @@ from oversight_rl.training.checkpoint import load_checkpoint, load_policy, resol
 from oversight_rl.training.config import BENCHMARKS, TrainSettings, check_train_config
 from oversight_rl.training.loop import InterruptGuard, TrainResult
 
-RESUME_OVERRIDABLE = ("resume", "stop_after_rollouts", "progress", "threads")
+RESUME_OVERRIDABLE = ("resume", "stop_after_transitions", "progress", "threads")
 log = logging.getLogger(__name__)
 
 
@@ -280,16 +280,16 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
         announce(run_dir, f"train {settings.algo.label}")
         if checkpoint is not None:
             log.info(
-                "resuming after %d rollouts (%s transitions)",
-                trainer.state.rollouts, f"{trainer.state.transitions:,}",
+                "resuming after %s transitions (%d rounds)",
+                f"{trainer.state.transitions:,}", trainer.state.rounds,
             )
         try:
             try:
-                result = trainer.run(settings.stop_after_rollouts)
+                result = trainer.run(settings.stop_after_transitions)
             finally:
                 trainer.logger.close()
             info.update(
-                rollouts=result.state.rollouts,
+                rounds=result.state.rounds,
                 transitions=result.state.transitions,
                 best_transitions=result.state.best_transitions,
                 best_dev_value=result.state.best_value,
@@ -305,8 +305,8 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                     run_metadata(settings.seed, status="stopped", training_seconds=seconds,
                                  **info),
                 )
-                log.info("stopped after %d rollouts; continue with: python -m oversight_rl.train "
-                         "resume=%s", result.state.rollouts, run_dir)
+                log.info("stopped after %s transitions; continue with: python -m "
+                         "oversight_rl.train resume=%s", f"{result.state.transitions:,}", run_dir)
                 return None
             t0 = time.perf_counter()
             summary, status = final_report(cfg, settings, run_dir, result, spec)
@@ -341,7 +341,7 @@ def _interrupted(settings: TrainSettings, run_dir: Path, trainer, info: dict, wa
         where = "no checkpoint was written yet, so there is nothing to resume; start it again"
     info = {
         **info,
-        "rollouts": state.rollouts,
+        "rounds": state.rounds,
         "transitions": state.transitions,
         "resume_from_transitions": saved,
         "wall_time_s": time.perf_counter() - wall0,

@@ -24,3 +24,15 @@ def cosine_factor(n: float, start: float, end: float, final: float) -> float:
     if n >= end:
         return float(final)
     return final + (1.0 - final) * 0.5 * (1.0 + math.cos(math.pi * (n - start) / (end - start)))
+
+
+def set_learning_rates(config, transitions: int, optimisers) -> float:
+    """Set each ``(optimiser, base rate)`` to ``base * c(n)`` at ``n = transitions``, with
+    ``c`` the :func:`cosine_factor` of an algo config's ``lr_decay_*`` settings; returns ``c(n)``."""
+    factor = cosine_factor(
+        transitions, config.lr_decay_start, config.lr_decay_end, config.lr_final_factor
+    )
+    for optim, base in optimisers:
+        for group in optim.param_groups:
+            group["lr"] = base * factor
+    return factor

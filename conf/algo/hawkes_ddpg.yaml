@@ -1,0 +1,8 @@
+# Hawkes-DDPG (docs/model.md section 7.3): DDPG on the 46-number observation with the Hawkes filter bank
+defaults:
+  - ddpg_schema
+  - _self_
+
+name: hawkes_ddpg
+label: Hawkes-DDPG
+filters: true

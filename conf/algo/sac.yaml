@@ -1,0 +1,8 @@
+# SAC without filters (docs/model.md section 7.3): SAC with the 40 filter inputs held at zero
+defaults:
+  - sac_schema
+  - _self_
+
+name: sac
+label: SAC
+filters: false
