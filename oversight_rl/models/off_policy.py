@@ -140,11 +140,9 @@ class ExplorationPolicy(TensorDictModuleBase):
     the physical ``"action"``. Draws come from torch's global generator (seeded by the run).
     """
 
-    in_keys = list(OBSERVATION_KEYS)
-    out_keys = [CONTROL, "action"]
-
     def __init__(self, actor: TensorDictModuleBase, control_high: Sequence[float]) -> None:
         super().__init__()
+        self.in_keys, self.out_keys = list(OBSERVATION_KEYS), [CONTROL, "action"]
         self.actor = actor
         self.to_controls = NormalisedToControls(control_high)
         self.mode, self.std = "uniform", 0.0
