@@ -3,10 +3,10 @@
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--decisions 160] [--repeats 3] [--warmup 10] [--profile-decisions 20]
         [--seed 2024] [--threads N] [--json PATH]
-    python -m oversight_rl.bench train [--rollouts 3] [--threads N] [--dev] [--json PATH]
+    python -m oversight_rl.bench train [--rounds 3] [--threads N] [--dev] [--json PATH]
         [Hydra overrides, e.g. algo=ppo]
 
-``train`` is :mod:`oversight_rl.training.timing`: the per-rollout split (simulation, policy,
+``train`` is :mod:`oversight_rl.training.timing`: the per-round split (simulation, policy,
 updates) and the extrapolation to the configured budget.
 
 ``sim`` runs the pure-AI policy (initial regime AI, ``nu = 0``) through four layers and reports
@@ -407,7 +407,7 @@ def main(argv: list[str] | None = None) -> None:
     sub.add_parser(
         "train", add_help=False,
         help="per-rollout training split and budget extrapolation of a learner "
-             "(the options of python -m oversight_rl.training.timing: --rollouts, --threads, "
+             "(the options of python -m oversight_rl.training.timing: --rounds, --threads, "
              "--dev, --json and Hydra overrides such as algo=ppo)",
     )
     args, rest = parser.parse_known_args(argv)

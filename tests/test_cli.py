@@ -140,7 +140,7 @@ def test_ctrl_c_during_training_prints_one_line_and_records_the_interruption(tmp
     assert "interrupted at" in lines[0]
     info = json.loads((run / "run_info.json").read_text())
     assert info["status"] == "interrupted" and info["transitions"] > 0
-    if "resumable checkpoint" in lines[0]:  # stopped between rollouts: last.pt is that point
+    if "resumable checkpoint" in lines[0]:  # stopped between rounds: last.pt is that point
         from oversight_rl.training.checkpoint import load_checkpoint
 
         last = load_checkpoint(run / "checkpoints" / "last.pt")
@@ -154,22 +154,22 @@ def test_resume_writes_into_its_run_folder_and_leaves_no_new_folder(tmp_path):
     run = tmp_path / "run"
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         cfg = compose(config_name="train", overrides=[
-            "experiment=smoke", "collector.envs=16", "collector.decisions_per_rollout=4",
+            "experiment=smoke", "collector.envs=16", "algo.rollout_decisions=4",
             "collector.total_transitions=256", "eval.dev_interval=128", "eval.dev_paths=8",
             "eval.paths=16", "algo.minibatch_size=32", "progress=false", "threads=1",
-            "stop_after_rollouts=1"])
+            "stop_after_transitions=64"])
     threads = torch.get_num_threads()
     try:
         assert train(cfg, run) is None
     finally:
         torch.set_num_threads(threads)
-    done = _run(["oversight_rl.train", f"resume={run}", "stop_after_rollouts=2",
+    done = _run(["oversight_rl.train", f"resume={run}", "stop_after_transitions=128",
                  "progress=false"], tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no outputs/ folder
-    assert json.loads((run / "run_info.json").read_text())["rollouts"] == 2
+    assert json.loads((run / "run_info.json").read_text())["rounds"] == 2
     assert list((run / ".hydra").glob("resume-*/overrides.yaml"))
-    assert "resuming after 1 rollouts" in (run / "train.log").read_text()
+    assert "resuming after 64 transitions (1 rounds)" in (run / "train.log").read_text()
     assert "differ from it" not in done.stdout + done.stderr  # nothing overridden that differs
 
 
@@ -210,10 +210,10 @@ def test_tensorboard_logger_or_a_clear_install_message(tmp_path, monkeypatch):
 
 def test_bench_train_reports_the_split_and_the_extrapolation(tmp_path):
     out = tmp_path / "train.json"
-    cmd = [sys.executable, "-m", "oversight_rl.bench", "train", "--rollouts", "1", "--json",
+    cmd = [sys.executable, "-m", "oversight_rl.bench", "train", "--rounds", "1", "--json",
            str(out), "experiment=smoke", "threads=1"]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr[-2000:]
     data = json.loads(out.read_text())
-    assert set(data["per_rollout_s"]) >= {"simulation", "policy", "update", "total"}
-    assert data["settings"]["rollouts"] == 4 and data["extrapolated_s"]["total"] > 0
+    assert set(data["per_round_s"]) >= {"simulation", "policy", "update", "total"}
+    assert data["settings"]["rounds"] == 4 and data["extrapolated_s"]["total"] > 0

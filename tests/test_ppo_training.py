@@ -25,11 +25,11 @@ from oversight_rl.training.config import check_train_config
 register_configs()
 
 # tinier than experiment=smoke: 4 rollouts of 16 paths x 4 decisions, dev evaluations after
-# rollouts 2 and 4 on 8 paths per start, a final evaluation on 16 paths per start
+# rollouts 2 and 4 (128 and 256 transitions) on 8 paths per start, a final evaluation on 16 paths per start
 TINY = [
     "experiment=smoke",
     "collector.envs=16",
-    "collector.decisions_per_rollout=4",
+    "algo.rollout_decisions=4",
     "collector.total_transitions=256",
     "eval.dev_interval=128",
     "eval.dev_paths=8",
@@ -59,8 +59,8 @@ def test_default_config_is_the_paper_setting():
     cfg = _compose([])
     settings = check_train_config(cfg)
     assert cfg.algo.name == "hawkes_ppo" and cfg.algo.filters is True
-    assert settings.collector.rollouts == 480 and settings.collector.rollout_size == 32_768
-    assert (settings.collector.envs, settings.collector.decisions_per_rollout) == (1024, 32)
+    assert settings.collector.total_transitions == 480 * 32_768
+    assert (settings.collector.envs, settings.algo.rollout_decisions) == (1024, 32)
     a = settings.algo
     assert (a.clip_epsilon, a.entropy_coeff, a.critic_coeff, a.gamma, a.lmbda) == (
         0.2,
@@ -92,12 +92,21 @@ ORACLE_REPORT = Path(__file__).resolve().parents[1] / "outputs" / "reports" / "o
         (["algo.critic_lr=0"], r"algo.critic_lr=0.0 is out of range"),
         (
             ["algo.minibatch_size=4096"],
-            r"algo.minibatch_size=4096 is out of range; allowed: \[1, 512\]",
+            r"algo.minibatch_size=4096 is out of range; allowed: \[1, 2048\] \(the rollout",
         ),
         (["collector.envs=63"], r"collector.envs=63 is out of range; allowed: even integers"),
         (["eval.dev_seed=0"], r"eval.dev_seed=0 equals the training seed"),
         (["logger.backend=mlflow"], r"logger.backend='mlflow' is unknown"),
-        (["algo.learner=sac"], r"algo.learner='sac' is unknown"),
+        (["algo.learner=nope"], r"algo.learner='nope' is unknown"),
+        # the off-policy learners' own checks
+        (["algo=sac", "algo.buffer_size=100"], r"algo.buffer_size=100 is out of range"),
+        (["algo=ddpg", "algo.tau=0"], r"algo.tau=0.0 is out of range; allowed: \(0.0, 1.0\]"),
+        (["algo=hawkes_sac", "algo.tau=1.5"], r"algo.tau=1.5 is out of range"),
+        (
+            ["algo=hawkes_ddpg", "algo.minibatch_size=4096"],
+            r"algo.minibatch_size=4096 is out of range; allowed: \[1, 2048\] \(the replay after",
+        ),
+        (["algo=sac", "algo.alpha_init=0.5"], r"algo.alpha_init=0.5 is out of range"),
         ([f"report.compare=[{ORACLE_REPORT}]"], r"report.compare: .* \[4096\] paths per start"),
         (["report.compare=[/nonexistent]"], r"report.compare: /nonexistent has no summary.json"),
     ],
@@ -133,15 +142,15 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
     assert set(summary) == {"ai_start", "human_start"}
     assert summary["ai_start"]["n_paths"] + summary["ai_start"]["invalid_paths"] == 64
     info = json.loads((run / "run_info.json").read_text())
-    assert info["status"] == "finished" and info["rollouts"] == 4 and info["transitions"] == 2048
+    assert info["status"] == "finished" and info["rounds"] == 4 and info["transitions"] == 8192
     # the sensitivity configuration is recorded in both files (baseline multipliers here)
     assert info["configuration"] == "baseline"
     assert json.loads((run / "summary.json").read_text())["configuration"] == "baseline"
-    assert [h["transitions"] for h in info["dev_history"]] == [1024, 2048]
+    assert [h["transitions"] for h in info["dev_history"]] == [4096, 8192]
     best = max(info["dev_history"], key=lambda h: h["value"])
     assert info["best_transitions"] == best["transitions"]
     assert (
-        load_checkpoint(run / "checkpoints" / "best.pt")["loop"]["transitions"]
+        load_checkpoint(run / "checkpoints" / "best.pt")["selected"]["transitions"]
         == best["transitions"]
     )
     for name in (
@@ -201,8 +210,8 @@ def test_a_stopped_and_resumed_run_equals_an_uninterrupted_run_bit_for_bit(tmp_p
     whole, parts = tmp_path / "whole", tmp_path / "parts"
     full = train(_compose(TINY), whole)
     # stop after rollout 3: between the dev evaluations after rollouts 2 and 4
-    assert train(_compose([*TINY, "stop_after_rollouts=3"]), parts) is None
-    assert load_checkpoint(parts / "checkpoints" / "last.pt")["loop"]["rollouts"] == 3
+    assert train(_compose([*TINY, "stop_after_transitions=192"]), parts) is None
+    assert load_checkpoint(parts / "checkpoints" / "last.pt")["loop"]["rounds"] == 3
     with pytest.warns(UserWarning, match="saved config"):
         resumed = train(_compose([*TINY, f"resume={parts}", "seed=7"]), tmp_path / "ignored")
     assert not (tmp_path / "ignored").exists()

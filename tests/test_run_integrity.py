@@ -100,7 +100,7 @@ def test_a_sealed_file_round_trips_and_refuses_corruption(tmp_path):
     ("overrides", "message"),
     [
         (["collector.total_transitions=1000"],
-         r"collector.total_transitions=1000 is not a whole number of rollouts .* \(e.g. 512 or 1024\)"),
+         r"collector.total_transitions=1000 is not a whole number of update rounds .* \(e.g. 2048 or 4096\)"),
         (["threads=0"], r"threads=0 is out of range"),
         (["eval.seed=-1"], r"eval.seed=-1 is out of range"),
         (["eval.max_invalid_fraction=2"], r"eval.max_invalid_fraction=2.0 is out of range"),

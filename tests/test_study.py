@@ -48,7 +48,7 @@ EXPECTED = {
 # on 8 paths per start, a final evaluation on 16 paths per start
 BUDGET = [
     "collector.envs=16",
-    "collector.decisions_per_rollout=4",
+    "algo.rollout_decisions=4",
     "collector.total_transitions=64",
     "eval.dev_interval=64",
     "eval.dev_paths=8",

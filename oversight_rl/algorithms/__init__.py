@@ -5,20 +5,34 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from oversight_rl.algorithms.base import AlgoConfig, Learner
+from oversight_rl.algorithms.ct_ddpg import CTDDPG, CTDDPGConfig
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
 from oversight_rl.algorithms.sac import SAC, SACConfig
 from oversight_rl.checks import structured
 from oversight_rl.models.actor_critic import ModelConfig
+from oversight_rl.physics.params import ModelParams
 
 # algo.learner -> (config schema, learner class); each schema extends AlgoConfig
-LEARNERS = {"ppo": (PPOConfig, PPO), "sac": (SACConfig, SAC), "ddpg": (DDPGConfig, DDPG)}
+LEARNERS = {
+    "ppo": (PPOConfig, PPO),
+    "sac": (SACConfig, SAC),
+    "ddpg": (DDPGConfig, DDPG),
+    "ct_ddpg": (CTDDPGConfig, CTDDPG),
+}
 
 
 def make_learner(
-    algo: Mapping | object, model: Mapping | object, observation_dim: int, control_high: Sequence[float]
+    algo: Mapping | object,
+    model: Mapping | object,
+    observation_dim: int,
+    control_high: Sequence[float],
+    params: ModelParams | None = None,
 ) -> Learner:
     """The learner that ``algo.learner`` names, built from plain or Hydra configs.
+
+    ``params`` (the model parameters, baseline if None) reaches the learners whose class sets
+    ``uses_params`` (CT-DDPG's value network knows the terminal payoff and the horizon).
 
     Examples:
         >>> learner = make_learner({"learner": "ppo", "filters": False}, {}, 46, (1.0, 1.0, 4.0))
@@ -29,20 +43,24 @@ def make_learner(
     if name not in LEARNERS:
         raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
     schema, cls = LEARNERS[name]
+    extra = {"params": params} if getattr(cls, "uses_params", False) else {}
     return cls(
         structured(schema, algo, "algo"),
         structured(ModelConfig, model, "model"),
         observation_dim,
         control_high,
+        **extra,
     )
 
 
 __all__ = [
+    "CTDDPG",
     "DDPG",
     "LEARNERS",
     "PPO",
     "SAC",
     "AlgoConfig",
+    "CTDDPGConfig",
     "DDPGConfig",
     "Learner",
     "PPOConfig",

@@ -91,6 +91,9 @@ class Learner(Protocol):
         of transitions collected before it (the schedules' position). Returns scalar metrics
         (logged under ``train/``)."""
 
+    def final_state(self) -> dict[str, float]:
+        """Scalars of the learner's end state for the run report (e.g. SAC's temperature)."""
+
     def deploy_policy(self) -> DeterministicPolicy:
         """The deterministic policy that evaluation runs."""
 

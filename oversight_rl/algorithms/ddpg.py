@@ -87,6 +87,7 @@ class DDPG(OffPolicyLearner):
             delay_value=True,
         )
         self.loss.set_keys(reward=TRAIN_REWARD)
+        self._one_step_targets()
         self.optimisers = {
             "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
                                        lr=config.actor_lr), config.actor_lr),

@@ -82,9 +82,10 @@ class OffPolicyLearner:
     """Replay, warm-up, update-to-data ratio and Polyak targets around a TorchRL loss.
 
     Subclasses build ``self.actor`` (writing ``"control"``), ``self.loss`` (a TorchRL
-    :class:`~torchrl.objectives.LossModule` with target networks), ``self.optimisers`` (name ->
-    ``(optimiser, base learning rate)``), then call :meth:`_finish`; they implement
-    :meth:`exploration` and :meth:`gradient_step`.
+    :class:`~torchrl.objectives.LossModule` with target networks, its value estimator set),
+    ``self.optimisers`` (name -> ``(optimiser, base learning rate)``), then call
+    :meth:`_finish`; they implement :meth:`exploration` and :meth:`gradient_step`, and may
+    replace the replay (:meth:`make_replay`, :attr:`replay_keys`).
 
     Args:
         config: the hyper-parameters.
@@ -104,6 +105,7 @@ class OffPolicyLearner:
         ("next", "done"),
         ("next", "terminated"),
     )
+    replay_keys = REPLAY_KEYS
     config: OffPolicyConfig
     loss: LossModule
     optimisers: dict[str, tuple[torch.optim.Optimizer, float]]
@@ -120,20 +122,27 @@ class OffPolicyLearner:
         self.vector_steps = 0
         self.updates = 0
 
+    def _one_step_targets(self) -> None:
+        """TorchRL's one-step (TD(0)) critic targets with ``gamma`` (SAC, DDPG)."""
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=self.config.gamma)
+
     def _finish(self) -> None:
-        """Value estimator, targets, replay and collection policy (after the subclass's loss)."""
+        """Targets, replay and collection policy (after the subclass's loss)."""
         c = self.config
-        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=c.gamma)
         self.target_updater = SoftUpdate(self.loss, tau=c.tau)
         seed = int(torch.randint(0, 2**62, ()))  # from the run's seeded global generator
         self.generator = torch.Generator().manual_seed(seed)
-        self.buffer = TensorDictReplayBuffer(
-            storage=LazyTensorStorage(c.buffer_size),
-            sampler=RandomSampler(),
-            batch_size=c.minibatch_size,
-            generator=self.generator,
-        )
+        self.buffer = self.make_replay(self.generator)
         self.collection_policy = ExplorationPolicy(self.actor, self.control_high)
+
+    def make_replay(self, generator: torch.Generator):
+        """TorchRL's replay of single transitions, sampled uniformly with replacement."""
+        return TensorDictReplayBuffer(
+            storage=LazyTensorStorage(self.config.buffer_size),
+            sampler=RandomSampler(),
+            batch_size=self.config.minibatch_size,
+            generator=generator,
+        )
 
     # ------------------------------------------------------------------ per vector step
     def exploration(self, transitions: int, total: int) -> tuple[str, float]:
@@ -164,7 +173,7 @@ class OffPolicyLearner:
         rollout.set(
             ("next", TRAIN_REWARD), rollout.get(("next", "reward")) / c.reward_scale
         )
-        self.buffer.extend(rollout.select(*REPLAY_KEYS).reshape(-1))
+        self.buffer.extend(self._replay_data(rollout))
         steps = rollout.shape[1]
         warm = self.vector_steps >= c.warmup_steps
         self.vector_steps += steps
@@ -187,6 +196,10 @@ class OffPolicyLearner:
         metrics["updates"] = n
         return metrics
 
+    def _replay_data(self, rollout: TensorDictBase) -> TensorDictBase:
+        """What the replay stores of a round: single transitions."""
+        return rollout.select(*self.replay_keys).reshape(-1)
+
     def _step(self, loss: torch.Tensor) -> None:
         """Backward of the summed losses and a step of every optimiser."""
         for optim, _ in self.optimisers.values():
@@ -194,6 +207,9 @@ class OffPolicyLearner:
         loss.backward()
         for optim, _ in self.optimisers.values():
             optim.step()
+
+    def final_state(self) -> dict[str, float]:
+        return {"updates": self.updates, "replay_size": len(self.buffer)}
 
     # ------------------------------------------------------------------ deployment, checkpoints
     def deploy_policy(self) -> DeterministicPolicy:
@@ -223,6 +239,7 @@ class OffPolicyLearner:
         self.loss.load_state_dict(state["loss"])
         for key, (optim, _) in self.optimisers.items():
             optim.load_state_dict(state["optimisers"][key])
-        self.buffer.load_state_dict(state["replay"])
+        self.buffer.load_state_dict(state["replay"])  # TorchRL's installs a generator of its own
         self.generator.set_state(state["replay_generator"])
+        self.buffer.set_rng(self.generator)  # one generator, the one saved in state_dict()
         self.vector_steps, self.updates = int(state["vector_steps"]), int(state["updates"])

@@ -254,5 +254,8 @@ class PPO:
             self.actor_optim.load_state_dict(state["actor_optim"])
             self.critic_optim.load_state_dict(state["critic_optim"])
 
+    def final_state(self) -> dict[str, float]:
+        return {}
+
     def before_collect(self, transitions: int, total: int) -> None:
         """Nothing to do between PPO's rollouts."""

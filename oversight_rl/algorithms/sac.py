@@ -85,6 +85,7 @@ class SAC(OffPolicyLearner):
             deactivate_vmap=True,  # routed networks select rows by regime, which vmap cannot batch
         )
         self.loss.set_keys(action=CONTROL, reward=TRAIN_REWARD)
+        self._one_step_targets()
         self.optimisers = {
             "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
                                        lr=config.actor_lr), config.actor_lr),
@@ -98,6 +99,9 @@ class SAC(OffPolicyLearner):
     @property
     def alpha(self) -> float:
         return float(self.loss.log_alpha.detach().exp())
+
+    def final_state(self) -> dict[str, float]:
+        return {**super().final_state(), "alpha": self.alpha}
 
     def exploration(self, transitions: int, total: int) -> tuple[str, float]:
         return "sample", 0.0

@@ -134,6 +134,16 @@ class HawkesFilterBank(Transform):
         )
 
 
+def filter_columns(observation_dim: int) -> slice:
+    """The columns of the filter coordinates ``Z`` in a :class:`PolicyObservation` vector of
+    the default pieces: after ``(t, X, I)``, before ``(N^S, N^A, a_raw)``.
+
+    >>> filter_columns(46)
+    slice(3, 43, None)
+    """
+    return slice(3, observation_dim - 3)
+
+
 class PolicyObservation(Transform):
     """Concatenates the public observation pieces into the policy's observation vector.
 

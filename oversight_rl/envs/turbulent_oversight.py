@@ -18,6 +18,15 @@ from oversight_rl.physics.simulator import SimState, Simulator
 ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
 
 
+TERMINAL = REWARD_COMPONENTS.index("terminal_benefit")
+
+
+def reward_without_terminal(components: torch.Tensor) -> torch.Tensor:
+    """The reward of ``[..., 8]`` components without the terminal payoff, ``[..., 1]``."""
+    keep = [j for j in range(len(REWARD_COMPONENTS)) if j != TERMINAL]
+    return components[..., keep].sum(-1, keepdim=True)
+
+
 class TurbulentOversightEnv(EnvBase):
     """Batched simulator of human oversight of a turbulent AI (docs/model.md section 2 to 5).
 
@@ -32,7 +41,10 @@ class TurbulentOversightEnv(EnvBase):
     ``incident_counts`` (N^S, N^A), ``recommendation`` (the raw AI recommendation
     ``a*(t, X) + R`` when the AI is in charge, 0 in Human mode), ``incident_ages`` and
     ``incident_mask`` (ages at the decision epoch of the incidents of the last interval, per
-    channel, padded). Under ``info`` (never for a learner): true ``intensity``, the
+    channel, padded), and ``running_reward``: the part of the interval's reward without the
+    terminal payoff ``g(X_T)`` (running benefit, operating costs, switching costs and fees, QV
+    penalties; it equals ``reward`` except on an episode's last decision, 0 at a reset), for
+    learners that treat the terminal payoff apart (CT-DDPG). Under ``info`` (never for a learner): true ``intensity``, the
     ``recommendation_error`` R, the quadratic variation ``qv``, the eight
     ``reward_components`` (they sum to the reward), ``human_time``, ``human_effort`` and
     ``switches`` of the interval, and ``invalid`` for paths that broke a simulator bound.
@@ -129,6 +141,7 @@ class TurbulentOversightEnv(EnvBase):
             ),
             incident_mask=Binary(n=size, shape=(*n, 2, size), dtype=torch.bool,
                                  device=self.device),
+            running_reward=scalar(),
             info=info,
             shape=n,
             device=self.device,
@@ -237,11 +250,12 @@ class TurbulentOversightEnv(EnvBase):
             effort = torch.where(state.regime == HUMAN, 0.0, p.ai_effort).to(dtype)
             intensity = sim.intensity(state.z, effort)
             components = torch.zeros(*n, len(REWARD_COMPONENTS), dtype=dtype, device=self.device)
-            human_time = human_effort = switches = zeros
+            human_time = human_effort = switches = running = zeros
             reward = None
         else:
             ages, mask, intensity = outcome.incident_ages, outcome.incident_mask, outcome.intensity
             components = outcome.reward_components
+            running = reward_without_terminal(components)
             human_time = outcome.human_time[:, None]
             human_effort = outcome.human_effort[:, None]
             switches = outcome.switches[:, None]
@@ -255,6 +269,7 @@ class TurbulentOversightEnv(EnvBase):
             "recommendation": torch.where(state.regime == AI, state.recommendation, 0.0)[:, None],
             "incident_ages": ages,
             "incident_mask": mask,
+            "running_reward": running,
             "info": {
                 "intensity": intensity,
                 "recommendation_error": state.r[:, None],

@@ -27,7 +27,8 @@ def build(
     env = make_env(spec, settings.collector.envs, "split", filters=settings.algo.filters,
                    seed=settings.seed)
     observation_dim = int(env.observation_spec["observation"].shape[-1])
-    learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params))
+    learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params),
+                           params)
     collector = RolloutCollector(
         env, learner.collection_policy, settings.algo.rollout_decisions, learner.rollout_keys
     )

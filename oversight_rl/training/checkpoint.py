@@ -18,6 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from oversight_rl.algorithms import make_learner
+from oversight_rl.checks import structured
+from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.models.actor_critic import DeterministicPolicy
 from oversight_rl.sealed import load_sealed, save_sealed
 
@@ -61,7 +63,8 @@ def load_policy(checkpoint_path: Path | str, name: str | None = None) -> Determi
     state = load_checkpoint(resolve_checkpoint(checkpoint_path, "best.pt"))
     cfg = state["config"]
     learner = make_learner(
-        cfg["algo"], cfg["model"], state["observation_dim"], state["control_high"]
+        cfg["algo"], cfg["model"], state["observation_dim"], state["control_high"],
+        structured(EnvConfig, cfg["env"], "env").params,
     )
     learner.load_state_dict(state["learner"])
     policy = learner.deploy_policy()

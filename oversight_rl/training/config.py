@@ -157,6 +157,13 @@ def check_budget(algo: AlgoConfig, collector: CollectorConfig) -> None:
                 "(the rollout size collector.envs x algo.rollout_decisions)"
             )
         return
+    segment_max = getattr(algo, "segment_max", None)  # CT-DDPG's segment replay
+    if segment_max is not None and algo.buffer_size // collector.envs < segment_max:
+        raise ValueError(
+            f"algo.buffer_size={algo.buffer_size} is out of range; allowed: at least "
+            f"algo.segment_max x collector.envs = {segment_max * collector.envs} (a segment "
+            "needs that many vector steps in the replay)"
+        )
     warm = algo.warmup_steps * collector.envs
     if algo.minibatch_size > warm:
         raise ValueError(

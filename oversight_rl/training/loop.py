@@ -28,7 +28,6 @@ import logging
 import signal
 import threading
 import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -147,6 +146,8 @@ class LoopState:
     best_value: float = float("-inf")
     best_transitions: int = -1
     dev_history: list[dict[str, float]] = field(default_factory=list)
+    log_sums: dict[str, float] = field(default_factory=dict)  # metrics since the last log
+    log_counts: dict[str, int] = field(default_factory=dict)
     seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(TIMERS, 0.0))
 
 
@@ -230,8 +231,6 @@ class Trainer:
         self.interrupts = InterruptGuard()  # inert unless entered (see train)
         self.saved_transitions: int | None = None  # transitions of the latest last.pt
         self._timing = {"train_seconds": 0.0, "train_transitions": 0, "dev_seconds": None}
-        self._sums: dict[str, float] = defaultdict(float)  # metrics since the last log
-        self._counts: dict[str, int] = defaultdict(int)
 
     # ------------------------------------------------------------------ checkpoints
     def checkpoint(self) -> dict[str, Any]:
@@ -387,20 +386,19 @@ class Trainer:
             "time/round_update": update,
         }
         for key, value in rows.items():
-            self._sums[key] += float(value)
-            self._counts[key] += 1
+            s.log_sums[key] = s.log_sums.get(key, 0.0) + float(value)
+            s.log_counts[key] = s.log_counts.get(key, 0) + 1
 
     def _log(self) -> None:
         """The training metrics averaged over the rounds since the last log."""
         s = self.state
         while s.next_log <= s.transitions:
             s.next_log += self.log_interval
-        rows = {k: v / self._counts[k] for k, v in self._sums.items()}
+        rows = {k: v / s.log_counts[k] for k, v in s.log_sums.items()}
         rows["train/rounds"] = s.rounds
         rows.update({f"time/{k}": v for k, v in s.seconds.items()})
         self.logger.log(rows, step=s.transitions)
-        self._sums.clear()
-        self._counts.clear()
+        s.log_sums, s.log_counts = {}, {}
 
     def _develop(self) -> float:
         """Development evaluation; saves ``best.pt`` on improvement. Returns the value."""

@@ -144,12 +144,18 @@ def _resume(cfg: DictConfig, overrides: list[str] | None = None,
     return saved, run_dir, checkpoint
 
 
+def _learner_line(state: dict[str, float]) -> str:
+    """``Learner at the end of training: alpha 0.0123, updates 30656, ...``"""
+    return "Learner at the end of training: " + ", ".join(f"{k} {v:.6g}" for k, v in state.items()) + "."
+
+
 def final_report(
     cfg: DictConfig,
     settings: TrainSettings,
     run_dir: Path,
     result: TrainResult,
     spec: EnvSpec,
+    learner_state: dict[str, float] | None = None,
 ) -> tuple[dict, dict]:
     """Evaluate the selected checkpoint and the benchmarks on fresh paths; write the report.
 
@@ -204,6 +210,7 @@ def final_report(
             f"Final evaluation: {settings.eval.paths} common-noise paths per start, seed "
             f"{settings.eval.seed}."
         ),
+        *([_learner_line(learner_state)] if learner_state else []),
         "",
         "## Objective (90% intervals)",
         "",
@@ -294,6 +301,7 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                 best_transitions=result.state.best_transitions,
                 best_dev_value=result.state.best_value,
                 dev_history=result.state.dev_history,
+                learner_state=trainer.learner.final_state(),
             )
             seconds = dict(result.state.seconds)
             if result.interrupted:
@@ -309,7 +317,8 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                          "oversight_rl.train resume=%s", f"{result.state.transitions:,}", run_dir)
                 return None
             t0 = time.perf_counter()
-            summary, status = final_report(cfg, settings, run_dir, result, spec)
+            summary, status = final_report(cfg, settings, run_dir, result, spec,
+                                           trainer.learner.final_state())
         except KeyboardInterrupt as err:
             if isinstance(err, RunInterrupted):
                 raise

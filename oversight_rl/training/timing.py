@@ -1,16 +1,21 @@
 """Wall-clock of training at the configured settings, and its extrapolation to the full budget.
 
-    python -m oversight_rl.training.timing [--rollouts 3] [--threads N] [--dev] [overrides...]
+    python -m oversight_rl.training.timing [--rounds N] [--threads N] [--dev] [overrides...]
 
-(``--threads`` defaults to the config's ``threads``.)
+(also ``python -m oversight_rl.bench train``; ``--threads`` defaults to the config's ``threads``.)
 
 Builds the training stack of ``python -m oversight_rl.train`` (paper settings unless Hydra
-overrides say otherwise, e.g. ``algo=ppo``), runs ``--rollouts`` rollouts after one warm-up
-rollout and reports, per rollout, the split into simulation (env steps and resets), policy
-inference and updates (GAE and minibatch steps). With ``--dev`` it also times one development
-evaluation. It then extrapolates the budget: rollouts x per-rollout time + development
-evaluations x their time (+ the final evaluation, estimated as ``eval.paths / eval.dev_paths``
-development evaluations for the policy and half that for the pure-AI benchmark).
+overrides say otherwise, e.g. ``algo=sac``), runs the untimed warm-up rounds (one round for PPO;
+the ``algo.warmup_steps`` uniform vector steps plus one for the off-policy learners), then
+``--rounds`` timed update rounds (default: 3 rollouts for PPO, 30 vector steps off-policy), and
+reports the median split of a round into simulation (env steps and resets), policy inference
+and updates (PPO: GAE and minibatch steps; off-policy: replay writes, sampling, the minibatch
+steps and the Polyak updates). For the off-policy learners it also times replay sampling and
+target updates on their own. With ``--dev`` it also times one development evaluation. It then
+extrapolates the budget: rounds x per-round time (the warm-up rounds at their simulation and
+policy time only) + development evaluations x their time (+ the final evaluation, estimated as
+``eval.paths / eval.dev_paths`` development evaluations for the policy and half that for the
+pure-AI benchmark) + checkpoints.
 """
 
 from __future__ import annotations
@@ -30,9 +35,38 @@ from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
 
 
+def _timed_round(trainer, transitions: int) -> dict[str, float]:
+    collector, learner = trainer.collector, trainer.learner
+    learner.before_collect(transitions, trainer.total)
+    sim0, pol0 = collector.seconds["simulation"], collector.seconds["policy"]
+    t0 = time.perf_counter()
+    data, _ = collector.rollout()
+    t1 = time.perf_counter()
+    learner.update(data, transitions)
+    t2 = time.perf_counter()
+    simulation = collector.seconds["simulation"] - sim0
+    policy = collector.seconds["policy"] - pol0
+    return {
+        "simulation": simulation,
+        "policy": policy,
+        "collection_other": (t1 - t0) - simulation - policy,
+        "update": t2 - t1,
+        "total": t2 - t0,
+    }
+
+
+def _median_seconds(fn, repeats: int = 20) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--rollouts", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=None)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--dev", action="store_true", help="also time one development evaluation")
     parser.add_argument("--json", type=Path, default=None)
@@ -45,30 +79,20 @@ def main(argv: list[str] | None = None) -> dict:
     if threads:
         torch.set_num_threads(int(threads))
     settings = check_train_config(cfg)
+    algo = settings.algo
+    rounds = args.rounds or (3 if algo.on_policy else 30)
+    warmup = 1 if algo.on_policy else algo.warmup_steps + 1
     with tempfile.TemporaryDirectory() as tmp:
         trainer, _ = build(cfg, settings, Path(tmp), None)
-        collector, learner = trainer.collector, trainer.learner
-        rows = []
-        for k in range(args.rollouts + 1):  # rollout 0 warms up
-            sim0, pol0 = collector.seconds["simulation"], collector.seconds["policy"]
-            t0 = time.perf_counter()
-            data, _ = collector.rollout()
-            t1 = time.perf_counter()
-            learner.update(data, k * data.numel())
-            t2 = time.perf_counter()
-            rows.append(
-                {
-                    "simulation": collector.seconds["simulation"] - sim0,
-                    "policy": collector.seconds["policy"] - pol0,
-                    "collection_other": (t1 - t0)
-                    - (collector.seconds["simulation"] - sim0)
-                    - (collector.seconds["policy"] - pol0),
-                    "update": t2 - t1,
-                    "total": t2 - t0,
-                }
-            )
-        timed = rows[1:]
-        per_rollout = {k: statistics.median(r[k] for r in timed) for k in timed[0]}
+        size, learner = trainer.round_size, trainer.learner
+        warm = [_timed_round(trainer, k * size) for k in range(warmup)]
+        timed = [_timed_round(trainer, (warmup + k) * size) for k in range(rounds)]
+        per_round = {k: statistics.median(r[k] for r in timed) for k in timed[0]}
+        parts = {}
+        if not algo.on_policy:
+            parts["replay_sample"] = _median_seconds(learner.buffer.sample)
+            parts["target_update"] = _median_seconds(learner.target_updater.step)
+            parts["updates_per_round"] = algo.updates_per_step * algo.rollout_decisions
         t0 = time.perf_counter()
         trainer._save(trainer.last_path)
         checkpoint_seconds = time.perf_counter() - t0
@@ -79,10 +103,13 @@ def main(argv: list[str] | None = None) -> dict:
             trainer.dev_evaluator.run(learner.deploy_policy())
             dev_seconds = time.perf_counter() - t0
     c, e = settings.collector, settings.eval
-    n_dev = -(-c.rollouts * c.rollout_size // e.dev_interval)
+    n_rounds = c.total_transitions // size
+    n_warm = 0 if algo.on_policy else algo.warmup_steps
+    warm_round = statistics.median(r["simulation"] + r["policy"] for r in warm[:n_warm] or warm)
+    n_dev = -(-c.total_transitions // e.dev_interval)
     estimate = {
-        "training_rollouts": c.rollouts * per_rollout["total"],
-        "checkpoints": c.rollouts / settings.checkpoint_every_rollouts * checkpoint_seconds,
+        "training_rounds": (n_rounds - n_warm) * per_round["total"] + n_warm * warm_round,
+        "checkpoints": c.total_transitions / settings.checkpoint_interval * checkpoint_seconds,
     }
     if dev_seconds is not None:
         estimate["dev_evaluations"] = n_dev * dev_seconds
@@ -90,17 +117,17 @@ def main(argv: list[str] | None = None) -> dict:
     estimate["total"] = sum(estimate.values())
     out = {
         "settings": {
+            "algo": algo.name,
             "envs": c.envs,
-            "decisions_per_rollout": c.decisions_per_rollout,
-            "rollouts": c.rollouts,
-            "epochs": settings.algo.epochs,
-            "minibatch_size": settings.algo.minibatch_size,
-            "algo": settings.algo.name,
+            "rollout_decisions": algo.rollout_decisions,
+            "rounds": n_rounds,
+            "minibatch_size": algo.minibatch_size,
             "threads": torch.get_num_threads(),
             "dev_evaluations": n_dev,
         },
-        "per_rollout_s": per_rollout,
-        "rollouts_s": timed,
+        "per_round_s": per_round,
+        "off_policy_parts_s": parts or None,
+        "rounds_s": timed,
         "dev_evaluation_s": dev_seconds,
         "checkpoint_s": checkpoint_seconds,
         "checkpoint_bytes": checkpoint_bytes,

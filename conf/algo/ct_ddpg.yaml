@@ -1,0 +1,8 @@
+# CT-DDPG without filters (docs/model.md section 7.4): Hawkes-CT-DDPG with the 40 filter inputs held at zero
+defaults:
+  - ct_ddpg_schema
+  - _self_
+
+name: ct_ddpg
+label: CT-DDPG
+filters: false

@@ -1,0 +1,161 @@
+"""CT-DDPG and Hawkes-CT-DDPG (docs/model.md section 7.4): the continuous-time value /
+advantage-rate learner on :class:`~oversight_rl.algorithms.ct_ddpg_loss.CTDDPGLoss`.
+
+Per regime: a value network inside ``V(o) = g(x)/50 + (T - t) v(o)``, a rate network
+``q(o, v)`` (46 + 3 inputs) and a deterministic actor ``v = tanh(mu(o))``; the two regime
+networks start as identical copies and the first-layer weights on the 40 filter coordinates
+start at zero (both then learn). The actor starts at the Human action and effort centres
+``algo.action_init`` (0.35) and ``algo.effort_init`` (0.45) and the switching centre
+``model.switch_rate_init`` (0.1). Replay: :class:`~oversight_rl.algorithms.segments.SegmentReplay`
+of ``buffer_size / envs`` vector steps; each update draws ``minibatch_size / E[l]`` segments
+(``l ~ U{segment_min .. segment_max}``, 341 segments of 12 decisions on average, i.e. about
+4,096 decisions as the other learners' minibatches). One optimiser step of value and rate (on
+``loss_value``) and of the actor (on ``loss_actor``) per update, then the Polyak update of the
+value network's target. Exploration, warm-up, update-to-data ratio, learning rates and
+checkpoints are DDPG's (:class:`~oversight_rl.algorithms.ddpg.DDPGConfig`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+
+from oversight_rl.algorithms.ct_ddpg_loss import CTDDPGLoss
+from oversight_rl.algorithms.ddpg import DDPGConfig, noise_std
+from oversight_rl.algorithms.off_policy import OffPolicyLearner
+from oversight_rl.algorithms.segments import SegmentReplay
+from oversight_rl.checks import check_range
+from oversight_rl.models.actor_critic import ModelConfig
+from oversight_rl.models.continuous_time import (
+    make_rate_network,
+    make_value_network,
+    tie_regimes_and_zero_filters,
+)
+from oversight_rl.models.off_policy import CONTROL, make_deterministic_actor
+from oversight_rl.physics.params import ModelParams
+
+LOSS_METRICS = ("loss_value", "loss_actor", "residual_abs", "value", "advantage", "segment_length")
+SEGMENT_KEYS = (
+    "observation",
+    "regime",
+    CONTROL,
+    ("next", "observation"),
+    ("next", "regime"),
+    ("next", "running_reward"),
+    ("next", "terminated"),
+)
+
+
+@dataclass
+class CTDDPGConfig(DDPGConfig):
+    """CT-DDPG's settings beside DDPG's: the segment lengths and the actor's initial Human
+    action and effort centres (they replace ``model.action_init`` and ``model.effort_init``,
+    which must then stay at their defaults)."""
+
+    name: str = "hawkes_ct_ddpg"
+    label: str = "Hawkes-CT-DDPG"
+    learner: str = "ct_ddpg"
+    segment_min: int = 4
+    segment_max: int = 20
+    action_init: float = 0.35
+    effort_init: float = 0.45
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        check_range("algo.segment_min", self.segment_min, 1, integer=True)
+        check_range("algo.segment_max", self.segment_max, self.segment_min, integer=True)
+        if self.segment_max > self.warmup_steps:
+            raise ValueError(
+                f"algo.segment_max={self.segment_max} is out of range; allowed: "
+                f"[{self.segment_min}, {self.warmup_steps}] (the replay holds algo.warmup_steps "
+                "vector steps when the updates start)"
+            )
+
+    @property
+    def segments(self) -> int:
+        """Segments per update: ``minibatch_size`` over the mean segment length."""
+        return max(1, round(2 * self.minibatch_size / (self.segment_min + self.segment_max)))
+
+
+class CTDDPG(OffPolicyLearner):
+    """The continuous-time value / advantage-rate learner with segment replay.
+
+    Examples:
+        >>> learner = CTDDPG(CTDDPGConfig(), ModelConfig(), 46, (1.0, 1.0, 4.0), ModelParams())
+        >>> learner.config.segments
+        341
+    """
+
+    uses_params = True
+    replay_keys = SEGMENT_KEYS
+    rollout_keys = (*OffPolicyLearner.rollout_keys, ("next", "running_reward"))
+
+    def __init__(
+        self,
+        config: CTDDPGConfig,
+        model: ModelConfig,
+        observation_dim: int,
+        control_high: Sequence[float],
+        params: ModelParams | None = None,
+    ) -> None:
+        super().__init__(config, model, observation_dim, control_high)
+        params = params or ModelParams()
+        defaults = ModelConfig()
+        for name in ("action_init", "effort_init"):
+            if getattr(model, name) != getattr(defaults, name):
+                raise ValueError(
+                    f"model.{name}={getattr(model, name)} is not used by {config.label}; set "
+                    f"algo.{name} instead (default {getattr(config, name)})"
+                )
+        actor_model = dataclasses.replace(
+            model, action_init=config.action_init, effort_init=config.effort_init
+        )
+        self.actor = make_deterministic_actor(actor_model, observation_dim, control_high)
+        tie_regimes_and_zero_filters(self.actor.module.routed, observation_dim)
+        self.loss = CTDDPGLoss(
+            self.actor,
+            make_value_network(
+                model, observation_dim, params.terminal_reward, params.horizon,
+                config.reward_scale,
+            ),
+            make_rate_network(model, observation_dim),
+            delta=params.decision_interval,
+        )
+        self.optimisers = {
+            "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
+                                       lr=config.actor_lr), config.actor_lr),
+            "critic": (
+                torch.optim.Adam(
+                    [*self.loss.value_network_params.values(True, True),
+                     *self.loss.rate_network_params.values(True, True)],
+                    lr=config.critic_lr,
+                ),
+                config.critic_lr,
+            ),
+        }
+        self._finish()
+
+    def make_replay(self, generator: torch.Generator) -> SegmentReplay:
+        c = self.config
+        return SegmentReplay(
+            capacity=c.buffer_size, min_length=c.segment_min,
+            max_length=c.segment_max, segments=c.segments, keys=self.replay_keys,
+            generator=generator,
+        )
+
+    def _replay_data(self, rollout: TensorDictBase) -> TensorDictBase:
+        return rollout  # the ring keeps the [envs, decisions] layout
+
+    def exploration(self, transitions: int, total: int) -> tuple[str, float]:
+        c = self.config
+        return "noise", noise_std(transitions, total, c.noise_start, c.noise_end,
+                                  c.noise_decay_fraction)
+
+    def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
+        out = self.loss(batch)
+        self._step(out["loss_value"] + out["loss_actor"])
+        return {k: float(out[k].detach()) for k in LOSS_METRICS}
