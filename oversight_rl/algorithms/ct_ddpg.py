@@ -104,13 +104,7 @@ class CTDDPG(OffPolicyLearner):
     ) -> None:
         super().__init__(config, model, observation_dim, control_high)
         params = params or ModelParams()
-        defaults = ModelConfig()
-        for name in ("action_init", "effort_init"):
-            if getattr(model, name) != getattr(defaults, name):
-                raise ValueError(
-                    f"model.{name}={getattr(model, name)} is not used by {config.label}; set "
-                    f"algo.{name} instead (default {getattr(config, name)})"
-                )
+        self.check_settings(config, model)
         actor_model = dataclasses.replace(
             model, action_init=config.action_init, effort_init=config.effort_init
         )
@@ -138,6 +132,18 @@ class CTDDPG(OffPolicyLearner):
             ),
         }
         self._finish()
+
+    @staticmethod
+    def check_settings(config: CTDDPGConfig, model: ModelConfig) -> None:
+        """The actor's Human centres are ``algo.action_init``/``algo.effort_init``: a changed
+        ``model.action_init``/``model.effort_init`` would be ignored, so it is refused."""
+        defaults = ModelConfig()
+        for name in ("action_init", "effort_init"):
+            if getattr(model, name) != getattr(defaults, name):
+                raise ValueError(
+                    f"model.{name}={getattr(model, name)} is not used by {config.label}; set "
+                    f"algo.{name} instead (default {getattr(config, name)})"
+                )
 
     def make_replay(self, generator: torch.Generator) -> SegmentReplay:
         c = self.config

@@ -31,7 +31,7 @@ from typing import ClassVar
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModule
+from tensordict.nn import TensorDictModule, TensorDictParams
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
@@ -62,6 +62,15 @@ class CTDDPGLoss(LossModule):
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
+    actor_network: TensorDictModule
+    value_network: TensorDictModule
+    rate_network: TensorDictModule
+    actor_network_params: TensorDictParams
+    value_network_params: TensorDictParams
+    rate_network_params: TensorDictParams
+    target_actor_network_params: TensorDictParams  # no target: the detached online ones
+    target_value_network_params: TensorDictParams  # the only target
+    target_rate_network_params: TensorDictParams  # no target: the detached online ones
     out_keys: ClassVar[list[str]] = [
         "loss_value", "loss_actor", "residual_abs", "value", "advantage", "segment_length"
     ]

@@ -211,6 +211,9 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     groups = {name: structured(schema, cfg[name], name) for name, schema in schemas.items()}
     algo, collector, evaluation = groups["algo"], groups["collector"], groups["eval"]
     check_budget(algo, collector)
+    check_learner = getattr(LEARNERS[learner][1], "check_settings", None)
+    if check_learner is not None:  # a learner's own checks across groups
+        check_learner(algo, groups["model"])
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
     seed = cfg.seed
