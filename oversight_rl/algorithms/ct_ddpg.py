@@ -104,7 +104,7 @@ class CTDDPG(OffPolicyLearner):
     ) -> None:
         super().__init__(config, model, observation_dim, control_high)
         params = params or ModelParams()
-        self.check_settings(config, model)
+        self.check_settings(config, model, control_high)
         actor_model = dataclasses.replace(
             model, action_init=config.action_init, effort_init=config.effort_init
         )
@@ -134,11 +134,16 @@ class CTDDPG(OffPolicyLearner):
         self._finish()
 
     @staticmethod
-    def check_settings(config: CTDDPGConfig, model: ModelConfig) -> None:
-        """The actor's Human centres are ``algo.action_init``/``algo.effort_init``: a changed
-        ``model.action_init``/``model.effort_init`` would be ignored, so it is refused."""
+    def check_settings(
+        config: CTDDPGConfig, model: ModelConfig, control_high: Sequence[float]
+    ) -> None:
+        """The actor's Human centres are ``algo.action_init``/``algo.effort_init``, inside the
+        control box; a changed ``model.action_init``/``model.effort_init`` would be ignored, so
+        it is refused."""
         defaults = ModelConfig()
-        for name in ("action_init", "effort_init"):
+        for name, high in zip(("action_init", "effort_init"), control_high):
+            check_range(f"algo.{name}", getattr(config, name), 0.0, high, low_open=True,
+                        high_open=True)
             if getattr(model, name) != getattr(defaults, name):
                 raise ValueError(
                     f"model.{name}={getattr(model, name)} is not used by {config.label}; set "

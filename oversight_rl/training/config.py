@@ -213,7 +213,7 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     check_budget(algo, collector)
     check_learner = getattr(LEARNERS[learner][1], "check_settings", None)
     if check_learner is not None:  # a learner's own checks across groups
-        check_learner(algo, groups["model"])
+        check_learner(algo, groups["model"], control_high(groups["env"].params))
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
     seed = cfg.seed
