@@ -147,6 +147,7 @@ def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         setup_logging()
         run_folder.reset_announcement()
+        run_folder.git_commit()  # the source at the command's start is what run_info records
         try:
             return func(*args, **kwargs)
         except InvalidRunError as err:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import math
@@ -107,20 +108,22 @@ def write_json(path: Path, data) -> None:
     path.write_text(json.dumps(_plain(data), indent=2, allow_nan=False) + "\n")
 
 
+@functools.cache
 def git_commit() -> str | None:
-    """The commit of the source tree, if it is a git checkout."""
+    """The commit of the source tree when the process first asked (a long run calls it at its
+    start), with ``+modified`` if tracked files differ from it; None outside a git checkout."""
+    def git(*args: str) -> str:
+        return subprocess.run(
+            ["git", *args], cwd=Path(oversight_rl.__file__).parent, capture_output=True,
+            text=True, timeout=10, check=True,
+        ).stdout.strip()
+
     try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(oversight_rl.__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=10,
-            check=True,
-        )
+        commit = git("rev-parse", "HEAD")
+        modified = bool(git("status", "--porcelain", "--untracked-files=no"))
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() or None
+    return f"{commit}+modified" if commit and modified else commit or None
 
 
 def run_metadata(seed: int, **extra) -> dict:

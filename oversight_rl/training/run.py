@@ -29,6 +29,7 @@ from oversight_rl.run_folder import (
     RunInterrupted,
     announce,
     fail_if_invalid,
+    git_commit,
     read_summary,
     run_metadata,
     status_line,
@@ -260,6 +261,7 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
         RunInterrupted: on Ctrl-C, after recording the interruption in ``run_info.json``.
     """
     wall0 = time.perf_counter()
+    git_commit()  # the commit of the run's start, recorded in run_info.json at its end
     checkpoint = None
     if cfg.get("resume"):
         job = _hydra_job()
