@@ -1,12 +1,15 @@
 """Training checkpoints: save, load, resume, and re-load a trained policy for evaluation.
 
 A checkpoint is one sealed file (:mod:`oversight_rl.sealed`: plain containers and tensors with
-their SHA-256 digest, verified at load): the composed config, the learner's networks and optimiser states, the
-collector's state (carried tensordict, simulator state, episode counters), the loop's position
-(rollouts, transitions, next development evaluation, best value so far), the RNG state and the
-accumulated timings. ``checkpoints/last.pt`` is rewritten after every
-``checkpoint_every_rollouts`` rollouts; ``checkpoints/best.pt`` whenever the development value
-improves. Both are written atomically (temporary file, then rename).
+their SHA-256 digest, verified at load). ``checkpoints/last.pt`` is the full resumable state:
+the composed config, the learner's state (networks, optimisers, targets, temperature, replay
+with its generator), the collector's state (carried tensordict, simulator state, episode
+counters), the loop's position (rounds, transitions, next evaluation, checkpoint and log, best
+value so far, the metrics pending for the next log), the RNG state and the accumulated timings;
+it is rewritten every ``checkpoint_interval`` transitions and at the end, a stop or a Ctrl-C.
+``checkpoints/best.pt`` is policy-only (the config, the deployed actor, where it was
+selected), rewritten whenever the development value improves. Both are written atomically
+(temporary file, then rename).
 
     >>> policy = load_policy("outputs/train/hawkes_ppo/<date>")  # doctest: +SKIP
     >>> Evaluator(params, paths=4096, filters=policy.filters).run(policy)  # doctest: +SKIP

@@ -2,7 +2,8 @@
 
 Groups of ``conf/train.yaml`` (BenchMARL's layout): ``env`` and ``eval`` (shared with
 ``oversight_rl.evaluate``; ``eval=training`` adds the development evaluation), ``algo``
-(``hawkes_ppo``, ``ppo``), ``model`` (``mlp``), ``collector`` (``default``), ``logger`` (``csv``,
+(``hawkes_ppo``, ``ppo``, ``hawkes_sac``, ``sac``, ``hawkes_ddpg``, ``ddpg``, ``hawkes_ct_ddpg``,
+``ct_ddpg``), ``model`` (``mlp``), ``collector`` (``default``), ``logger`` (``csv``,
 ``wandb``, ``tensorboard``), ``report`` (``default``) and ``experiment`` (``paper``, ``smoke``:
 ``# @package _global_`` budget presets). The defaults live in the dataclasses below and in the
 learners' config classes; the yaml files hold only choices.
