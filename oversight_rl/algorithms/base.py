@@ -21,6 +21,13 @@ from tensordict.nn import TensorDictModuleBase
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import DeterministicPolicy
 
+TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale, what losses read
+
+
+def scale_rewards(rollout: TensorDictBase, reward_scale: float) -> TensorDictBase:
+    """Write ``("next", "train_reward") = ("next", "reward") / reward_scale`` (in place)."""
+    return rollout.set(("next", TRAIN_REWARD), rollout.get(("next", "reward")) / reward_scale)
+
 
 @dataclass
 class AlgoConfig:

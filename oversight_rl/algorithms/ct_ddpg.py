@@ -25,8 +25,8 @@ import torch
 from tensordict import TensorDictBase
 
 from oversight_rl.algorithms.ct_ddpg_loss import CTDDPGLoss
-from oversight_rl.algorithms.ddpg import DDPGConfig, noise_std
-from oversight_rl.algorithms.off_policy import OffPolicyLearner
+from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
+from oversight_rl.algorithms.off_policy import OffPolicyLearner, scheduled_adam
 from oversight_rl.algorithms.segments import SegmentReplay
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
@@ -120,14 +120,11 @@ class CTDDPG(OffPolicyLearner):
             delta=params.decision_interval,
         )
         self.optimisers = {
-            "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
-                                       lr=config.actor_lr), config.actor_lr),
-            "critic": (
-                torch.optim.Adam(
-                    [*self.loss.value_network_params.values(True, True),
-                     *self.loss.rate_network_params.values(True, True)],
-                    lr=config.critic_lr,
-                ),
+            "actor": scheduled_adam(self.loss.actor_network_params.values(True, True),
+                                    config.actor_lr),
+            "critic": scheduled_adam(
+                [*self.loss.value_network_params.values(True, True),
+                 *self.loss.rate_network_params.values(True, True)],
                 config.critic_lr,
             ),
         }
@@ -161,10 +158,7 @@ class CTDDPG(OffPolicyLearner):
     def _replay_data(self, rollout: TensorDictBase) -> TensorDictBase:
         return rollout  # the ring keeps the [envs, decisions] layout
 
-    def exploration(self, transitions: int, total: int) -> tuple[str, float]:
-        c = self.config
-        return "noise", noise_std(transitions, total, c.noise_start, c.noise_end,
-                                  c.noise_decay_fraction)
+    exploration = DDPG.exploration  # the same clipped Gaussian noise and schedule
 
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         out = self.loss(batch)

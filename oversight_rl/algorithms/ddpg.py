@@ -18,11 +18,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import DDPGLoss
 
-from oversight_rl.algorithms.off_policy import TRAIN_REWARD, OffPolicyConfig, OffPolicyLearner
+from oversight_rl.algorithms.base import TRAIN_REWARD
+from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.off_policy import make_deterministic_actor, make_q_critic
@@ -89,10 +89,10 @@ class DDPG(OffPolicyLearner):
         self.loss.set_keys(reward=TRAIN_REWARD)
         self._one_step_targets()
         self.optimisers = {
-            "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
-                                       lr=config.actor_lr), config.actor_lr),
-            "critic": (torch.optim.Adam(self.loss.value_network_params.values(True, True),
-                                        lr=config.critic_lr), config.critic_lr),
+            "actor": scheduled_adam(self.loss.actor_network_params.values(True, True),
+                                    config.actor_lr),
+            "critic": scheduled_adam(self.loss.value_network_params.values(True, True),
+                                     config.critic_lr),
         }
         self._finish()
 

@@ -21,8 +21,9 @@ routed networks read ``("next", "regime")``).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -31,13 +32,12 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 from torchrl.objectives import LossModule, SoftUpdate, ValueEstimators
 
-from oversight_rl.algorithms.base import AlgoConfig
+from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, scale_rewards
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import DeterministicPolicy, ModelConfig
 from oversight_rl.models.off_policy import CONTROL, ExplorationPolicy, deployment_module
 from oversight_rl.training.schedule import set_learning_rates
 
-TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
 REPLAY_KEYS = (
     "observation",
     "regime",
@@ -78,7 +78,12 @@ class OffPolicyConfig(AlgoConfig):
         check_range("algo.gamma", self.gamma, 0.0, 1.0, low_open=True)
 
 
-class OffPolicyLearner:
+def scheduled_adam(params: Iterable[torch.Tensor], lr: float) -> tuple[torch.optim.Adam, float]:
+    """An Adam optimiser and its base learning rate (``c(n)`` scales it at each round)."""
+    return torch.optim.Adam(params, lr=lr), lr
+
+
+class OffPolicyLearner(ABC):
     """Replay, warm-up, update-to-data ratio and Polyak targets around a TorchRL loss.
 
     Subclasses build ``self.actor`` (writing ``"control"``), ``self.loss`` (a TorchRL
@@ -145,13 +150,13 @@ class OffPolicyLearner:
         )
 
     # ------------------------------------------------------------------ per vector step
+    @abstractmethod
     def exploration(self, transitions: int, total: int) -> tuple[str, float]:
         """The collection mode after the warm-up and its noise scale."""
-        raise NotImplementedError
 
+    @abstractmethod
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         """One minibatch update of every network (targets excluded); returns metrics."""
-        raise NotImplementedError
 
     def before_collect(self, transitions: int, total: int) -> None:
         """Uniform controls during the warm-up, the learner's exploration after it."""
@@ -170,9 +175,7 @@ class OffPolicyLearner:
             learning-rate factor, the exploration noise and the replay size.
         """
         c = self.config
-        rollout.set(
-            ("next", TRAIN_REWARD), rollout.get(("next", "reward")) / c.reward_scale
-        )
+        scale_rewards(rollout, c.reward_scale)
         self.buffer.extend(self._replay_data(rollout))
         steps = rollout.shape[1]
         warm = self.vector_steps >= c.warmup_steps

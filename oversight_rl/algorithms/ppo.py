@@ -28,7 +28,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from oversight_rl.algorithms.base import AlgoConfig
+from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, scale_rewards
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
@@ -38,7 +38,6 @@ from oversight_rl.models.actor_critic import (
 )
 from oversight_rl.training.schedule import set_learning_rates
 
-TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale
 LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
 LOSS_METRICS = (
     "loss_objective",
@@ -162,9 +161,7 @@ class PPO:
             raise ValueError(
                 f"a rollout is [envs, decisions], got batch size {tuple(rollout.batch_size)}"
             )
-        rollout.set(
-            ("next", TRAIN_REWARD), rollout.get(("next", "reward")) / self.config.reward_scale
-        )
+        scale_rewards(rollout, self.config.reward_scale)
         with torch.no_grad():
             self.loss.value_estimator(rollout)
         advantage = rollout.get("advantage")

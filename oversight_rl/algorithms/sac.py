@@ -25,7 +25,8 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import SACLoss
 
-from oversight_rl.algorithms.off_policy import TRAIN_REWARD, OffPolicyConfig, OffPolicyLearner
+from oversight_rl.algorithms.base import TRAIN_REWARD
+from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.off_policy import CONTROL, make_q_critic, make_tanh_actor
@@ -87,10 +88,10 @@ class SAC(OffPolicyLearner):
         self.loss.set_keys(action=CONTROL, reward=TRAIN_REWARD)
         self._one_step_targets()
         self.optimisers = {
-            "actor": (torch.optim.Adam(self.loss.actor_network_params.values(True, True),
-                                       lr=config.actor_lr), config.actor_lr),
-            "critic": (torch.optim.Adam(self.loss.qvalue_network_params.values(True, True),
-                                        lr=config.critic_lr), config.critic_lr),
+            "actor": scheduled_adam(self.loss.actor_network_params.values(True, True),
+                                    config.actor_lr),
+            "critic": scheduled_adam(self.loss.qvalue_network_params.values(True, True),
+                                     config.critic_lr),
         }
         # the temperature keeps its own rate, outside the c(n) schedule
         self.alpha_optim = torch.optim.Adam([self.loss.log_alpha], lr=config.alpha_lr)
