@@ -6,7 +6,8 @@
 Each folder contributes its ``summary.json`` under the method name of its ``run_info.json``
 (a training run also contributes the benchmarks of its ``benchmarks.json``, e.g. Pure AI). The
 output folder receives ``table.md`` (objective of every method from both starts with 90%
-intervals, then all statistics) and ``method_comparison.png``. For a comparison on common noise
+intervals, then all statistics, then the checkpoint selection of each trained method) and
+``method_comparison.png``, with ``development_curves.png`` when a folder is a training run. For a comparison on common noise
 the runs must share the evaluation seed (2024 by default everywhere) and the number of paths;
 the command checks the path counts.
 """
@@ -25,19 +26,26 @@ from oversight_rl.run_folder import read_summary
 log = logging.getLogger(__name__)
 
 
-def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int]]:
-    """``{method: summary}`` of the folders, and the path counts their summaries were run on."""
-    results, paths = {}, set()
+TRAINING_FIELDS = ("transitions", "best_transitions", "best_dev_value", "dev_history")
+
+
+def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int], dict[str, dict]]:
+    """``{method: summary}`` of the folders, the path counts their summaries were run on, and
+    ``{method: training fields of run_info.json}`` of the folders that are training runs."""
+    results, paths, trained = {}, set(), {}
     for folder in folders:
         info_file = folder / "run_info.json"
         info = json.loads(info_file.read_text()) if info_file.exists() else {}
         summary = read_summary(folder, "compare")
-        results[info.get("method", folder.name)] = summary
+        method = info.get("method", folder.name)
+        results[method] = summary
+        if info.get("dev_history"):
+            trained[method] = {key: info[key] for key in TRAINING_FIELDS}
         benchmarks = folder / "benchmarks.json"
         if benchmarks.exists():
             results.update(json.loads(benchmarks.read_text()))
         paths |= {s["n_paths"] + s["invalid_paths"] for s in summary.values()}
-    return results, paths
+    return results, paths, trained
 
 
 @entry_point
@@ -47,7 +55,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/comparison"),
                         help="output folder (default: outputs/comparison)")
     args = parser.parse_args(argv)
-    results, paths = collect(args.folders)
+    results, paths, trained = collect(args.folders)
     if len(paths) > 1:
         raise SystemExit(f"the runs were evaluated on different numbers of paths: {sorted(paths)}")
     log.info("compare: writing to %s", args.out)
@@ -57,11 +65,15 @@ def main(argv: list[str] | None = None) -> None:
         f"Sources: {', '.join(str(f) for f in args.folders)}", "",
         "## Objective (90% intervals)", "", report.method_table(results), "",
         "## All statistics", "", report.detail_table(results), "",
+        *(["## Checkpoint selection (development objective)", "",
+           report.selection_table(trained), ""] if trained else []),
     ])
     (args.out / "table.md").write_text(table)
     report.plot_method_comparison(results, args.out / "method_comparison.png")
+    if trained:
+        report.plot_development_curves(trained, args.out / "development_curves.png")
     log.info("%s", table)
-    log.info("wrote %s and %s", args.out / "table.md", args.out / "method_comparison.png")
+    log.info("wrote %s and its figures", args.out / "table.md")
 
 
 if __name__ == "__main__":

@@ -130,6 +130,26 @@ def test_compare_assembles_the_method_comparison(tmp_path):
     table = (tmp_path / "c" / "table.md").read_text()
     assert "| pure_ai |" in table and "| constant |" in table
     assert (tmp_path / "c" / "method_comparison.png").stat().st_size > 0
+    assert not (tmp_path / "c" / "development_curves.png").exists()  # no training run
     evaluate(_compose(["policy=constant", "eval.paths=8", "eval.progress=false"]), tmp_path / "few")
     with pytest.raises(SystemExit, match="different numbers of paths"):
         compare([str(tmp_path / "pure_ai"), str(tmp_path / "few"), "--out", str(tmp_path / "d")])
+
+
+def test_compare_reports_the_development_curve_and_selection_of_training_runs(tmp_path):
+    """A folder whose run_info.json has a development history adds a selection row (hand
+    values: peak at 200, selected at 200, last at 300) and the development-curve figure."""
+    run = tmp_path / "trained"
+    evaluate(_compose(["policy=constant", "eval.paths=16", "eval.progress=false"]), run)
+    info = json.loads((run / "run_info.json").read_text())
+    history = [
+        {"transitions": t, "value": v, "ai_start": v + 1, "human_start": v - 1}
+        for t, v in ((100, -99.0), (200, -95.25), (300, -97.5))
+    ]
+    info.update(method="Learned", transitions=300, best_transitions=200,
+                best_dev_value=-95.25, dev_history=history)
+    (run / "run_info.json").write_text(json.dumps(info))
+    compare([str(run), "--out", str(tmp_path / "c")])
+    table = (tmp_path / "c" / "table.md").read_text()
+    assert "| Learned | 300 | 200 | -95.250 | -99.000 | -95.250 (200) | -97.500 |" in table
+    assert (tmp_path / "c" / "development_curves.png").stat().st_size > 0

@@ -164,6 +164,7 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
         "table.md",
         "benchmarks.json",
         "figures/method_comparison.png",
+        "figures/development_curve.png",
         "figures/illustrative_path.png",
         "checkpoints/last.pt",
         ".hydra/config.yaml",
@@ -171,6 +172,7 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
         assert (run / name).exists(), name
     table = (run / "table.md").read_text()
     assert "| Hawkes-PPO |" in table and "| Pure AI |" in table
+    assert f"| Hawkes-PPO | 8,192 | {best['transitions']:,} | {best['value']:.3f} |" in table
     train_csv = (run / "metrics" / "train.csv").read_text().splitlines()
     assert len(train_csv) == 5 and "loss_objective" in train_csv[0]
     assert {"simulation", "policy", "update", "dev_eval"} <= set(info["training_seconds"])

@@ -5,6 +5,9 @@
 * :func:`detail_table`: every reported statistic, one row per method and start (markdown);
 * :func:`plot_method_comparison`: Figure 1, objective, mean path volatility and mean ``X_T``
   with 90% error bars, AI start and Human start separately;
+* :func:`selection_table` and :func:`plot_development_curves`: for trained methods, the
+  development curve (equal-weight mean objective and each start, per evaluation) and the
+  transition count of the selected checkpoint;
 * :func:`trace_paths` and :func:`plot_path`: Figure 2, one illustrative path of a policy with
   dashed lines at the switches: X, net running reward and terminal reward, the two intensities,
   QV, regime, switching intensity, action (human or AI) and effort.
@@ -101,6 +104,54 @@ def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> P
         ax.grid(alpha=0.3)
     axes[0].legend()
     fig.suptitle("Method comparison (90% intervals)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def selection_table(runs: dict[str, dict]) -> str:
+    """Markdown table of checkpoint selection, one row per trained method.
+
+    ``runs`` maps a method label to its ``run_info.json`` fields ``transitions``,
+    ``best_transitions``, ``best_dev_value`` and ``dev_history`` (a list of
+    ``{"transitions", "value", "ai_start", "human_start"}``).
+    """
+    lines = [
+        "| method | trained | selected at | selected dev value | first dev | peak dev | last dev |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for method, run in runs.items():
+        history = run["dev_history"]
+        peak = max(history, key=lambda h: h["value"])
+        lines.append(
+            f"| {method} | {run['transitions']:,} | {run['best_transitions']:,} | "
+            f"{run['best_dev_value']:.3f} | {history[0]['value']:.3f} | "
+            f"{peak['value']:.3f} ({peak['transitions']:,}) | {history[-1]['value']:.3f} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_development_curves(runs: dict[str, dict], path: Path) -> Path:
+    """Development value against transitions for each trained method (same input as
+    :func:`selection_table`): the equal-weight mean that selects the checkpoint, then each start;
+    a ring marks the selected checkpoint."""
+    panels = (("value", "equal-weight mean (selection)"), *(
+        (start, START_LABELS[start]) for start in STARTS))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.6), sharey=True)
+    for method, run in runs.items():
+        history = run["dev_history"]
+        steps = np.array([h["transitions"] for h in history], dtype=float) / 1e6
+        chosen = [i for i, h in enumerate(history) if h["transitions"] == run["best_transitions"]]
+        for ax, (key, _) in zip(axes, panels):
+            values = np.array([h[key] for h in history], dtype=float)
+            (line,) = ax.plot(steps, values, marker=".", label=method)
+            ax.plot(steps[chosen], values[chosen], "o", mfc="none", ms=10, color=line.get_color())
+    for ax, (_, title) in zip(axes, panels):
+        ax.set_title(title)
+        ax.set_xlabel("transitions (millions)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("development objective")
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Development curves (ring: selected checkpoint)")
     fig.tight_layout()
     return _save(fig, path)
 

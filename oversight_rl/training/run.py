@@ -5,7 +5,8 @@
 ``checkpoints/{last,best}.pt``, ``summary.json`` (the selected checkpoint on the final
 common-noise paths, in the schema of ``oversight_rl.evaluate``), ``benchmarks.json``,
 ``final_records.pt`` (per-path records), ``table.md`` (results tables),
-``figures/method_comparison.png``, ``figures/illustrative_path.png`` and ``run_info.json``
+``figures/method_comparison.png``, ``figures/development_curve.png`` (the development
+evaluations and the selected checkpoint), ``figures/illustrative_path.png`` and ``run_info.json``
 (seed, versions, commit, timings, selection).
 """
 
@@ -197,6 +198,13 @@ def final_report(
         )
         results[info.get("method", other.name)] = read_summary(other, "report.compare")
 
+    dev = result.state.dev_history
+    selection = {policy.name: {
+        "transitions": result.state.transitions,
+        "best_transitions": result.state.best_transitions,
+        "best_dev_value": result.state.best_value,
+        "dev_history": dev,
+    }}
     lines = [
         f"# {policy.name}: {result.state.transitions:,} transitions, seed {settings.seed}",
         "",
@@ -221,11 +229,14 @@ def final_report(
         "",
         report.detail_table(results),
         "",
+        *(["## Development curve", "", report.selection_table(selection), ""] if dev else []),
     ]
     (run_dir / "table.md").write_text("\n".join(lines))
     if settings.report.figures:
         figures = run_dir / "figures"
         report.plot_method_comparison(results, figures / "method_comparison.png")
+        if dev:
+            report.plot_development_curves(selection, figures / "development_curve.png")
         traces = report.trace_paths(
             policy,
             spec,
