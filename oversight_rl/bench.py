@@ -1,8 +1,8 @@
 """Throughput benchmarks of the simulator stack and of training.
 
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
-        [--decisions 160] [--repeats 3] [--warmup 10] [--profile-decisions 20]
-        [--seed 2024] [--threads N] [--json PATH]
+        [--microstep eager compiled] [--decisions 160] [--repeats 3] [--warmup 10]
+        [--profile-decisions 20] [--seed 2024] [--threads N] [--json PATH]
     python -m oversight_rl.bench train [--rounds 3] [--threads N] [--dev] [--json PATH]
         [Hydra overrides, e.g. algo=ppo]
 
@@ -19,6 +19,8 @@ path-microsteps per second (paths x microsteps per decision x decisions):
     (d) ``Evaluator(...).run(PureAIPolicy())`` end to end (construction included; always a full
         horizon).
 
+Each ``--microstep`` variant (the eager reference and the compiled interval, ``env.microstep``)
+runs every layer, in one run, so the two compare on the same machine state.
 Layers (a) to (c) are timed from the reset state, after one short warm-up run (``--warmup``
 decisions); (d) is warmed up by a 2-path evaluation. Every run uses the same seed, so each repeat
 and each layer simulates the same paths. Then "where the time goes" for the largest batch: a
@@ -49,6 +51,7 @@ from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI
+from oversight_rl.physics.simulator import MICROSTEPS
 
 LAYERS = {
     "a": "(a) Simulator.advance",
@@ -106,13 +109,16 @@ class _Timers:
 class _Setup:
     """The objects of one (batch, dtype) measurement, built once and reused by every repeat."""
 
-    def __init__(self, params, recommender, n: int, dtype: torch.dtype, seed: int) -> None:
+    def __init__(self, params, recommender, n: int, dtype: torch.dtype, seed: int,
+                 microstep: str = "eager") -> None:
         self.params, self.recommender, self.n, self.dtype, self.seed = (
             params, recommender, n, dtype, seed,
         )
-        self.spec = EnvSpec(params, dtype, recommender=recommender)
+        self.microstep = microstep
+        self.spec = EnvSpec(params, dtype, recommender=recommender, microstep=microstep)
         self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, seed=seed,
-                                         dtype=dtype, recommender=recommender)
+                                         dtype=dtype, recommender=recommender,
+                                         microstep=microstep)
         self.full = make_env(self.spec, n, AI, seed=seed)
         self.action = torch.zeros(n, 3, dtype=dtype)
         self.policy = PureAIPolicy()
@@ -123,8 +129,9 @@ class _Setup:
         with torch.no_grad():
             if layer == "d":
                 t0 = time.perf_counter()
-                Evaluator(EnvSpec(self.params, self.dtype), paths=self.n, seed=self.seed,
-                          starts=["ai_start"], progress=False).run(self.policy)
+                spec = EnvSpec(self.params, self.dtype, microstep=self.microstep)
+                Evaluator(spec, paths=self.n, seed=self.seed, starts=["ai_start"],
+                          progress=False).run(self.policy)
                 return time.perf_counter() - t0
             env = self.raw if layer in "ab" else self.full
             env.set_seed(self.seed)
@@ -165,6 +172,7 @@ def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int
     return {
         "layer": layer,
         "name": LAYERS[layer],
+        "microstep": setup.microstep,
         "batch": setup.n,
         "dtype": str(setup.dtype).removeprefix("torch."),
         "decisions": timed,
@@ -279,7 +287,8 @@ def env_overhead(setup: _Setup, decisions: int) -> dict:
 
 
 # ---------------------------------------------------------------------------------- report
-_HEAD = (f"{'layer':<27} {'batch':>6} {'dtype':>8} {'s/horizon':>10} {'median':>8} "
+_HEAD = (f"{'layer':<27} {'microstep':>9} {'batch':>6} {'dtype':>8} {'s/horizon':>10} "
+         f"{'median':>8} "
          f"{'path-microsteps/s':>18} {'overhead ms/dec':>16}")
 
 
@@ -287,28 +296,33 @@ def _print_row(row: dict, previous: dict | None) -> None:
     """One table line (printed as soon as it is measured); sets the row's overhead."""
     row["overhead_ms_per_decision"] = (
         row["ms_per_decision_best"] - previous["ms_per_decision_best"]
-        if previous is not None and previous["batch"] == row["batch"] else None
+        if previous is not None and (previous["batch"], previous["microstep"])
+        == (row["batch"], row["microstep"]) else None
     )
     overhead = row["overhead_ms_per_decision"]
     overhead = "-" if overhead is None else f"{overhead:+.2f}"
-    print(f"{row['name']:<27} {row['batch']:>6} {row['dtype']:>8} "
+    print(f"{row['name']:<27} {row['microstep']:>9} {row['batch']:>6} {row['dtype']:>8} "
           f"{row['s_per_horizon_best']:>10.3f} {row['s_per_horizon_median']:>8.3f} "
           f"{row['path_microsteps_per_s_best']:>18,.0f} {overhead:>16}", flush=True)
 
 
 def _print_where(where: dict) -> None:
     prof = where["profile"]
-    print(f"\ntorch.profiler, raw simulator, {prof['decisions']} decisions: "
+    print(f"\ntorch.profiler, raw simulator ({where['microstep']} microsteps), "
+          f"{prof['decisions']} decisions: "
           f"self CPU total {prof['self_cpu_ms_total']:.1f} ms")
     print(f"  {'op':<32} {'self CPU ms':>12} {'share':>7} {'calls':>7}")
     for op in prof["top_ops"]:
         print(f"  {op['op']:<32} {op['self_cpu_ms']:>12.2f} {op['share']:>7.1%} {op['calls']:>7}")
 
-    split = where["advance_split"]
-    print("\nSimulator.advance split, ms per decision:")
-    if "error" in split:
+    split = where.get("advance_split")
+    if split is None:
+        pass  # the compiled interval draws inside its kernel: nothing to split
+    elif "error" in split:
+        print("\nSimulator.advance split, ms per decision:")
         print(f"  unavailable: {split['error']}")
     else:
+        print("\nSimulator.advance split, ms per decision:")
         total = split["advance"]
         for k in ("noise_draws", "candidates", "microstep_loop_and_report", "advance"):
             print(f"  {k:<28} {split[k]:>9.2f}  {split[k] / total:>6.1%}")
@@ -336,7 +350,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
         "batches": args.batch, "dtype": args.dtype, "decisions": args.decisions,
         "decisions_per_episode": full, "microsteps_per_decision": params.microsteps_per_decision,
         "repeats": args.repeats, "warmup_decisions": args.warmup, "seed": args.seed,
-        "profile_decisions": args.profile_decisions,
+        "profile_decisions": args.profile_decisions, "microsteps": args.microstep,
     }
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
@@ -352,28 +366,33 @@ def bench_sim(args: argparse.Namespace) -> dict:
     print()
     print(_HEAD)
     print("-" * len(_HEAD), flush=True)
-    rows, setup = [], None
+    rows = []
     for n in args.batch:
-        setup = _Setup(params, recommender, n, dtype, args.seed)
-        for layer in LAYERS:
-            rows.append(measure(setup, layer, args.decisions, args.repeats, args.warmup))
-            _print_row(rows[-1], rows[-2] if len(rows) > 1 else None)
+        for microstep in args.microstep:
+            setup = _Setup(params, recommender, n, dtype, args.seed, microstep)
+            for layer in LAYERS:
+                rows.append(measure(setup, layer, args.decisions, args.repeats, args.warmup))
+                _print_row(rows[-1], rows[-2] if len(rows) > 1 else None)
     print("s/horizon: best of the repeats (median next to it), scaled to a full horizon; "
           "path-microsteps/s from the best;\noverhead: best ms per decision minus the previous "
-          "layer's at the same batch.")
+          "layer's at the same batch and microstep.")
 
-    setup = setup if setup.n == max(args.batch) else _Setup(
-        params, recommender, max(args.batch), dtype, args.seed
-    )
     decisions = min(args.profile_decisions, full)
-    where = {"batch": setup.n, "decisions": decisions, "profile": profile_simulator(setup, decisions)}
-    try:
-        where["advance_split"] = split_advance(setup, decisions)
-    except (AttributeError, TypeError, ValueError) as err:  # simulator internals may change
-        where["advance_split"] = {"error": f"{type(err).__name__}: {err}"}
-    where["env_overhead"] = env_overhead(setup, decisions)
-    print(f"\nwhere the time goes (batch {setup.n}, {args.dtype}, first {decisions} decisions)")
-    _print_where(where)
+    where = {}
+    for microstep in args.microstep:
+        setup = _Setup(params, recommender, max(args.batch), dtype, args.seed, microstep)
+        part = {"batch": setup.n, "decisions": decisions, "microstep": microstep,
+                "profile": profile_simulator(setup, decisions)}
+        if microstep == "eager":
+            try:
+                part["advance_split"] = split_advance(setup, decisions)
+            except (AttributeError, TypeError, ValueError) as err:  # internals may change
+                part["advance_split"] = {"error": f"{type(err).__name__}: {err}"}
+        part["env_overhead"] = env_overhead(setup, decisions)
+        print(f"\nwhere the time goes (batch {setup.n}, {args.dtype}, {microstep} microsteps, "
+              f"first {decisions} decisions)")
+        _print_where(part)
+        where[microstep] = part
 
     elapsed = time.perf_counter() - started
     print(f"\nbenchmark wall time {elapsed:.1f} s")
@@ -394,6 +413,8 @@ def main(argv: list[str] | None = None) -> None:
     sim = sub.add_parser("sim", help="simulator throughput through the env layers")
     sim.add_argument("--batch", type=int, nargs="+", default=[1024, 4096], help="batch sizes")
     sim.add_argument("--dtype", choices=sorted(DTYPES), default="float32")
+    sim.add_argument("--microstep", nargs="+", choices=list(MICROSTEPS), default=["eager"],
+                     help="microstep implementations to compare (env.microstep)")
     sim.add_argument("--decisions", type=int, default=160,
                      help="decisions per timed run of layers (a)-(c) (160: a full horizon)")
     sim.add_argument("--repeats", type=int, default=3, help="timed runs (best and median)")

@@ -217,3 +217,19 @@ def test_bench_train_reports_the_split_and_the_extrapolation(tmp_path):
     data = json.loads(out.read_text())
     assert set(data["per_round_s"]) >= {"simulation", "policy", "update", "total"}
     assert data["settings"]["rounds"] == 4 and data["extrapolated_s"]["total"] > 0
+
+
+def test_bench_sim_compares_the_eager_and_compiled_microsteps(tmp_path):
+    pytest.importorskip("numba")
+    out = tmp_path / "sim.json"
+    cmd = [sys.executable, "-m", "oversight_rl.bench", "sim", "--batch", "16", "--decisions",
+           "2", "--repeats", "1", "--warmup", "1", "--profile-decisions", "2", "--threads", "1",
+           "--microstep", "eager", "compiled", "--json", str(out)]
+    done = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(out.read_text())
+    rows = {(row["microstep"], row["layer"]) for row in result["results"]}
+    assert rows == {(m, layer) for m in ("eager", "compiled") for layer in "abcd"}
+    assert "advance_split" in result["where"]["eager"]
+    assert "advance_split" not in result["where"]["compiled"]
+    assert all(row["path_microsteps_per_s_best"] > 0 for row in result["results"])

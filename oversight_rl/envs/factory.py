@@ -18,6 +18,7 @@ from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.simulator import MICROSTEPS
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -38,9 +39,19 @@ class EnvConfig:
     dtype: str = "float32"
     device: str = "cpu"
     max_reported_incidents: int = 8
+    microstep: str = "eager"
 
     def __post_init__(self) -> None:
         torch_dtype(self.dtype)
+        if self.microstep not in MICROSTEPS:
+            raise ValueError(
+                f"env.microstep={self.microstep!r} is not supported; allowed: {list(MICROSTEPS)}"
+            )
+        if self.microstep == "compiled" and (self.dtype != "float32" or self.device != "cpu"):
+            raise ValueError(
+                "env.microstep='compiled' runs in float32 on the CPU; got "
+                f"env.dtype={self.dtype!r}, env.device={self.device!r} (use env.microstep=eager)"
+            )
         self.params.check_stable()  # an explosive process: say so before simulating
         if isinstance(self.max_reported_incidents, bool) or self.max_reported_incidents < 1:
             raise ValueError(
@@ -58,6 +69,7 @@ class EnvSpec:
         dtype: float32 or float64 (a torch dtype or its name).
         device: torch device of the simulation.
         max_reported_incidents: padded length of the per-channel incident report.
+        microstep: ``"eager"`` or ``"compiled"`` (see :class:`~oversight_rl.physics.Simulator`).
         recommender: the nominal recommender of ``params`` (solved or loaded from its cache
             when None).
 
@@ -73,6 +85,7 @@ class EnvSpec:
     device: str = "cpu"
     max_reported_incidents: int = 8
     recommender: NominalRecommender | None = None
+    microstep: str = "eager"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dtype", torch_dtype(self.dtype, "dtype"))
@@ -82,7 +95,8 @@ class EnvSpec:
     @classmethod
     def from_config(cls, cfg: EnvConfig, recommender: NominalRecommender | None = None) -> EnvSpec:
         """The spec of a validated ``env`` config."""
-        return cls(cfg.params, cfg.dtype, cfg.device, cfg.max_reported_incidents, recommender)
+        return cls(cfg.params, cfg.dtype, cfg.device, cfg.max_reported_incidents, recommender,
+                   cfg.microstep)
 
 
 def make_env(
@@ -106,6 +120,7 @@ def make_env(
         device=spec.device,
         recommender=spec.recommender,
         max_reported_incidents=spec.max_reported_incidents,
+        microstep=spec.microstep,
     )
     transforms = Compose(
         HawkesFilterBank(spec.params.filter_rates, enabled=filters), PolicyObservation()

@@ -65,6 +65,7 @@ class TurbulentOversightEnv(EnvBase):
         device: torch device.
         recommender: a prebuilt :class:`NominalRecommender` (built or loaded from cache if None).
         max_reported_incidents: padded length of the per-channel incident-age report.
+        microstep: ``"eager"`` or ``"compiled"`` (see :class:`~oversight_rl.physics.Simulator`).
 
     Examples:
         >>> env = TurbulentOversightEnv(batch_size=4, initial_regime=1, seed=0)
@@ -87,13 +88,16 @@ class TurbulentOversightEnv(EnvBase):
         device: torch.device | str = "cpu",
         recommender: NominalRecommender | None = None,
         max_reported_incidents: int = 8,
+        microstep: str = "eager",
     ) -> None:
         if int(batch_size) < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         n = int(batch_size)
         super().__init__(device=device, batch_size=torch.Size([n]))
         self.params = params if params is not None else ModelParams()
-        self.sim = Simulator(self.params, recommender, dtype, device, max_reported_incidents)
+        self.sim = Simulator(
+            self.params, recommender, dtype, device, max_reported_incidents, microstep
+        )
         self.dtype = dtype
         self.initial_regime = initial_regimes(initial_regime, n).to(self.device)
         if path_ids is None:

@@ -84,6 +84,21 @@ class CommonNoise:
         counters = as_int32(torch.arange(n_candidate) + _CANDIDATE_OFFSET).to(device)
         self._candidate_table = fmix32(fmix32(counters)).view(-1, CANDIDATE_DRAWS)
 
+    @property
+    def microstep_bits(self) -> torch.Tensor:
+        """The per-microstep counter table as the uint32 bit patterns, in int64."""
+        return self.key_bits(self._microstep_table)
+
+    @property
+    def candidate_bits(self) -> torch.Tensor:
+        """The per-candidate counter table as the uint32 bit patterns, in int64."""
+        return self.key_bits(self._candidate_table)
+
+    @staticmethod
+    def key_bits(keys: torch.Tensor) -> torch.Tensor:
+        """int32 keys or hashes as their uint32 bit patterns, in int64 (for compiled code)."""
+        return keys.to(torch.int64) & 0xFFFFFFFF
+
     @staticmethod
     def path_keys(seed: int, path_ids: torch.Tensor, episodes: torch.Tensor) -> torch.Tensor:
         """One 32-bit key per path from the seed, the path id and the path's episode counter."""

@@ -20,11 +20,14 @@ from dataclasses import dataclass, fields
 import torch
 from scipy.stats import poisson
 
+from oversight_rl.physics import compiled
 from oversight_rl.physics.kernel import fit_kernel
 from oversight_rl.physics.noise import CommonNoise, box_muller, hash_to_uniform
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI, HUMAN
+
+MICROSTEPS = ("eager", "compiled")
 
 
 @dataclass
@@ -129,6 +132,9 @@ class Simulator:
         device: torch device of every tensor.
         max_reported_incidents: padded length of the per-channel incident-age report of one
             interval; a path with more incidents in one interval is flagged invalid.
+        microstep: ``"eager"`` (the reference, vectorised over paths, any device and dtype) or
+            ``"compiled"`` (the same interval compiled per path with numba, float32 on the
+            CPU; equal to rounding, see :mod:`oversight_rl.physics.compiled`).
 
     Examples:
         >>> sim = Simulator(ModelParams())
@@ -146,6 +152,7 @@ class Simulator:
         dtype: torch.dtype = torch.float32,
         device: torch.device | str = "cpu",
         max_reported_incidents: int = 8,
+        microstep: str = "eager",
     ) -> None:
         if dtype not in (torch.float32, torch.float64):
             raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
@@ -160,6 +167,9 @@ class Simulator:
                 "AI cost or QV penalty differ); pass NominalRecommender(params) or None"
             )
         self.max_reported_incidents = int(max_reported_incidents)
+        if microstep not in MICROSTEPS:
+            raise ValueError(f"microstep={microstep!r} is not supported; allowed: {MICROSTEPS}")
+        self.microstep = microstep
         if p.branching_ratio >= 1.0:
             warnings.warn(
                 f"branching ratio {p.branching_ratio:.4g} >= 1: the incident process is "
@@ -202,6 +212,7 @@ class Simulator:
         self.lookup = RecommenderLookup(self.recommender, p, dtype, self.device)
         self.candidate_cdf = t(poisson.cdf(ks.numpy(), p.incident_thinning_bound * dt))
         self.switch_cdf = t(poisson.cdf(ks.numpy(), p.switch_thinning_bound * dt))
+        self._compiled = compiled.CompiledInterval(self) if microstep == "compiled" else None
 
     # ------------------------------------------------------------------ state
     def initial_state(
@@ -269,14 +280,109 @@ class Simulator:
             The state at the next decision epoch and what happened during the interval.
         """
         p, J, dt = self.params, self.steps_per_decision, self.params.microstep
-        n = action.shape[0]
         a, e, nu = action[:, 0], action[:, 1], action[:, 2]
+        if self._compiled is not None:
+            steps = self._compiled(state, a, e, nu)
+        else:
+            steps = self._interval_eager(state, a, e, nu)
+        x, z, humans, a_hats = steps.x, steps.z, steps.humans, steps.a_hats
+        diffusion_qv = steps.variances.sum(0) * dt
+        microstep = state.microstep + J
+        regime = torch.where(steps.human > 0.5, HUMAN, AI)
+        human_time = humans.sum(0) * dt
+        switches = steps.switches
+        terminal = microstep >= self.steps_per_episode
+        eta_half = 0.5 * p.qv_penalty
+        components = torch.stack(
+            [
+                p.running_reward(steps.xs).sum(0) * dt,
+                torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
+                -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
+                  + p.human_effort_cost * e * e) * human_time,
+                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
+                -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
+                -p.switch_fee_scaled * switches,
+                -eta_half * diffusion_qv,
+                -eta_half * steps.jump_qv,
+            ],
+            dim=-1,
+        )
+        new_state = SimState(
+            x=x,
+            r=steps.r,
+            z=z,
+            recommendation=steps.recommendation,
+            regime=regime,
+            counts=steps.counts,
+            qv=state.qv + diffusion_qv + steps.jump_qv,
+            microstep=microstep,
+            episode=state.episode,
+            key=state.key,
+            invalid=state.invalid | steps.invalid,
+        )
+        outcome = IntervalOutcome(
+            reward_components=components,
+            incident_ages=steps.incident_ages,
+            incident_mask=steps.incident_mask,
+            human_time=human_time,
+            human_effort=human_time * e,
+            switches=switches,
+            intensity=self.intensity(z, self.effective_effort(regime, e)),
+        )
+        return new_state, outcome
+
+    def _interval_eager(
+        self, state: SimState, a: torch.Tensor, e: torch.Tensor, nu: torch.Tensor
+    ) -> IntervalSteps:
+        """The reference implementation of an interval: the draws and the candidates
+        vectorised over paths, then one vectorised pass per microstep."""
+        p, n = self.params, a.shape[0]
         noise = self.noise_draws(state, nu)
         cand = self._candidates(state, noise)
-        lookup = self.lookup.at(state.microstep + 1, J)  # a* rows at the microstep ends
+        lookup = self.lookup.at(state.microstep + 1, self.steps_per_decision)
+        steps = self._microsteps_eager(state, a, e, noise, cand, lookup)
+        hits = steps.hits
+        counts = state.counts.index_put(
+            (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
+        )
+        mark = cand.mark[hits]
+        jump_qv = torch.zeros_like(steps.x).index_put_(
+            (cand.path[hits],), torch.where(cand.channel[hits] == 0, mark * mark, 0.0),
+            accumulate=True,
+        )
+        ages, mask, overflow = self._report(cand, hits, n)
+        broke_bound = (steps.lam_max > p.incident_thinning_bound).any(0)
+        return IntervalSteps(
+            x=steps.x,
+            r=steps.r,
+            z=steps.z,
+            recommendation=steps.recommendation,
+            human=steps.human,
+            humans=steps.humans,
+            a_hats=steps.a_hats,
+            variances=steps.variances,
+            xs=steps.xs,
+            counts=counts,
+            jump_qv=jump_qv,
+            switches=noise.flips.sum(0).to(self.dtype),
+            incident_ages=ages,
+            incident_mask=mask,
+            invalid=noise.overflow | broke_bound | overflow,
+        )
+
+    def _microsteps_eager(
+        self,
+        state: SimState,
+        a: torch.Tensor,
+        e: torch.Tensor,
+        noise: _IntervalNoise,
+        cand: _Candidates,
+        lookup: _LookupRows,
+    ) -> _MicrostepResult:
+        """The reference loop: one vectorised pass over the paths per microstep."""
+        p, J, n = self.params, self.steps_per_decision, a.shape[0]
         keep_effort = 1.0 - e  # 1 - e_bar in Human mode; 1 - eps in AI mode
         human_drift = a * self.x_drift_gain
-
         x, r, recommendation = state.x, state.r, state.recommendation
         z = state.z.permute(1, 2, 0).contiguous()  # loop layout [channel, filter, path]
         human = (state.regime == HUMAN).to(self.dtype)
@@ -316,64 +422,19 @@ class Simulator:
             x, r = y[0], y[1]
             human = torch.where(noise.flips[j], 1.0 - human, human)
             recommendation = lookup.action(j, x).add_(r)
-
-        humans, a_hats = torch.stack(humans), torch.stack(a_hats)  # [J, n]
-        diffusion_qv = torch.stack(variances).sum(0) * dt
-        hits = torch.cat(accepted) if accepted else cand.path[:0]
-        counts = state.counts.index_put(
-            (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
-        )
-        mark = cand.mark[hits]
-        jump_qv = torch.zeros_like(x).index_put_(
-            (cand.path[hits],), torch.where(cand.channel[hits] == 0, mark * mark, 0.0),
-            accumulate=True,
-        )
-        microstep = state.microstep + J
-        regime = torch.where(human > 0.5, HUMAN, AI)
-        human_time = humans.sum(0) * dt
-        switches = noise.flips.sum(0).to(self.dtype)
-        terminal = microstep >= self.steps_per_episode
-        eta_half = 0.5 * p.qv_penalty
-        components = torch.stack(
-            [
-                p.running_reward(torch.stack(xs)).sum(0) * dt,
-                torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
-                -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
-                  + p.human_effort_cost * e * e) * human_time,
-                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
-                -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
-                -p.switch_fee_scaled * switches,
-                -eta_half * diffusion_qv,
-                -eta_half * jump_qv,
-            ],
-            dim=-1,
-        )
-        ages, mask, overflow = self._report(cand, hits, n)
-        broke_bound = (lam_max > p.incident_thinning_bound).any(0)
-        z = z.permute(2, 0, 1)
-        new_state = SimState(
+        return _MicrostepResult(
             x=x,
             r=r,
-            z=z,
+            z=z.permute(2, 0, 1),
             recommendation=recommendation,
-            regime=regime,
-            counts=counts,
-            qv=state.qv + diffusion_qv + jump_qv,
-            microstep=microstep,
-            episode=state.episode,
-            key=state.key,
-            invalid=state.invalid | noise.overflow | broke_bound | overflow,
+            human=human,
+            humans=torch.stack(humans),
+            a_hats=torch.stack(a_hats),
+            variances=torch.stack(variances),
+            xs=torch.stack(xs),
+            lam_max=lam_max,
+            hits=torch.cat(accepted) if accepted else cand.path[:0],
         )
-        outcome = IntervalOutcome(
-            reward_components=components,
-            incident_ages=ages,
-            incident_mask=mask,
-            human_time=human_time,
-            human_effort=human_time * e,
-            switches=switches,
-            intensity=self.intensity(z, self.effective_effort(regime, e)),
-        )
-        return new_state, outcome
 
     # ------------------------------------------------------------------ noise of an interval
     def noise_draws(self, state: SimState, nu: torch.Tensor) -> _IntervalNoise:
@@ -465,6 +526,45 @@ class Simulator:
         ages[idx] = age[fits]
         mask[idx] = True
         return ages, mask, overflow
+
+
+@dataclass
+class IntervalSteps:
+    """What the microsteps of one interval produce, before the reward is assembled (the
+    eager reference and the compiled interval both return it)."""
+
+    x: torch.Tensor  # [n] at the interval end
+    r: torch.Tensor
+    z: torch.Tensor  # [n, 2, K] active filters
+    recommendation: torch.Tensor  # a*(t, X) + R at the interval end
+    human: torch.Tensor  # [n] 1.0 in Human mode at the interval end
+    humans: torch.Tensor  # [J, n] 1.0 in Human mode during each microstep
+    a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
+    variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
+    xs: torch.Tensor  # [J, n] X at the start of each microstep
+    counts: torch.Tensor  # [n, 2] incident counts at the interval end
+    jump_qv: torch.Tensor  # [n] sum of the squared state marks of the interval
+    switches: torch.Tensor  # [n] realised switches
+    incident_ages: torch.Tensor  # [n, 2, S] ages at the interval end, 0 where masked
+    incident_mask: torch.Tensor  # [n, 2, S]
+    invalid: torch.Tensor  # [n] the interval broke the thinning bound or a capacity
+
+
+@dataclass
+class _MicrostepResult:
+    """What the eager microstep loop hands back to :meth:`Simulator._interval_eager`."""
+
+    x: torch.Tensor  # [n] at the interval end
+    r: torch.Tensor
+    z: torch.Tensor  # [n, 2, K] active filters
+    recommendation: torch.Tensor  # a*(t, X) + R at the interval end
+    human: torch.Tensor  # [n] 1.0 in Human mode at the interval end
+    humans: torch.Tensor  # [J, n] 1.0 in Human mode during each microstep
+    a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
+    variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
+    xs: torch.Tensor  # [J, n] X at the start of each microstep
+    lam_max: torch.Tensor  # [2, n] largest intensity over the microsteps
+    hits: torch.Tensor  # indices of the accepted candidates, in microstep order
 
 
 @dataclass

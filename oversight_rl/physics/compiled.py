@@ -1,0 +1,305 @@
+"""One decision interval as a compiled per-path loop (numba, CPU, float32).
+
+:func:`interval` does what :meth:`Simulator._interval_eager
+<oversight_rl.physics.simulator.Simulator>` does, one path at a time with its state in
+registers, the paths spread over the cores (``prange``) when torch has more than one thread:
+the counter-based draws of each microstep and of each incident candidate (the same hashes of
+:mod:`oversight_rl.physics.noise`, so the same uniforms bit for bit), the frozen coefficients,
+the exact OU steps, thinning, the filter jumps, the relaxed switches, the counts, the jump
+quadratic variation and the incident report. The reward is assembled afterwards in torch by the
+code that serves both paths.
+
+The two agree to rounding, with the same discrete events on fixed seeds (tested): the same
+operations in the same order in float32, but the compiled ``exp``, ``log``, ``sin``, ``cos``,
+``sqrt``, ``pow`` and fused multiply-adds may round differently from torch's vectorised kernels.
+A difference in the last bit can flip a thinning or switching decision only when a uniform
+falls within rounding of its threshold.
+
+numba is an optional dependency (``pip install -e '.[fast]'``); :func:`available` says whether
+it is installed. The kernel is compiled on first use and cached on disk by numba (``cache=True``).
+Unless ``NUMBA_THREADING_LAYER`` says otherwise, numba's ``workqueue`` threading layer is used:
+with the OpenMP layer, the workers spin after each parallel region and slow the torch operations
+that follow on a busy machine (measured on 2 cores: the running reward of 1,024 paths, 0.1 ms
+per interval, took 6 ms).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import os
+
+import numpy as np
+import torch
+
+from oversight_rl.physics.regimes import HUMAN
+
+try:
+    import numba
+except ImportError:  # optional: the kernels are compiled only when numba is installed
+    numba = None
+
+CONSTANTS = (
+    "baseline_s", "baseline_a", "a_ss", "a_sa", "a_as", "a_aa", "ai_keep_effort",
+    "x_drift_gain", "x_decay", "r_decay", "x_noise", "r_noise", "sigma0", "sigma1", "gamma0",
+    "gamma1", "error_vol_base", "error_vol_gain", "error_vol_half", "action_max", "x_low",
+    "x_high", "inv_dx", "top_cell", "dt", "incident_bound", "switch_bound", "mark_low_s",
+    "mark_low_a", "mark_width_s", "mark_width_a", "jump_rate_s", "jump_rate_a", "two_pi",
+    "uniform_scale", "one", "zero", "half", "minus_two",
+)
+_M1, _M2, _MASK = 0x85EBCA6B, 0xC2B2AE35, 0xFFFFFFFF
+
+
+def available() -> bool:
+    """Whether numba is installed (the compiled interval needs it)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+def _njit(**options):
+    """``numba.njit(**options)`` when numba is installed; the plain function otherwise."""
+    return (lambda f: numba.njit(**options)(f)) if numba is not None else (lambda f: f)
+
+
+@_njit(inline="always")
+def _uniform(table_entry, key, scale, half):  # pragma: no cover (compiled)
+    """``hash_to_uniform(fmix32(table_entry ^ key))`` on uint32 bit patterns held in int64."""
+    h = (table_entry ^ key) & _MASK
+    h ^= h >> 16
+    h = (h * _M1) & _MASK
+    h ^= h >> 13
+    h = (h * _M2) & _MASK
+    h ^= h >> 16
+    return (np.float32((h >> 8) & 0xFFFFFF) + half) * scale
+
+
+@_njit(inline="always")
+def _poisson_count(cdf, u):  # pragma: no cover (compiled)
+    """``torch.searchsorted(cdf, u)``: the number of CDF entries below ``u``."""
+    count = 0
+    while count < cdf.shape[0] and cdf[count] < u:
+        count += 1
+    return count
+
+
+def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, microstep, keys,
+              a, e, nu, step_table, candidate_table, candidate_cdf, switch_cdf, pairs, tails,
+              xs, humans, a_hats, variances, jump_qv, switches, ages, mask, invalid
+              ):  # pragma: no cover (compiled)
+    (baseline_s, baseline_a, a_ss, a_sa, a_as, a_aa, ai_keep_effort, x_drift_gain, x_decay,
+     r_decay, x_noise, r_noise, sigma0, sigma1, gamma0, gamma1, error_vol_base, error_vol_gain,
+     error_vol_half, action_max, x_low, x_high, inv_dx, top_cell, dt, incident_bound,
+     switch_bound, mark_low_s, mark_low_a, mark_width_s, mark_width_a, jump_rate_s, jump_rate_a,
+     two_pi, uniform_scale, one, zero, half, minus_two) = c
+    J, n = xs.shape
+    K = weights.shape[0]
+    capacity = candidate_cdf.shape[0] - 1
+    report = ages.shape[2]
+    for p in numba.prange(n):
+        xp, rp, recp, hp = x[p], r[p], rec[p], human[p]
+        zp = z[p].copy()  # [2, K]
+        key = keys[p]
+        human_drift = a[p] * x_drift_gain
+        keep_human = one - e[p]
+        switch_keep = one - nu[p] / switch_bound
+        lam_max = -np.inf
+        bad = False
+        reported_s = 0
+        reported_a = 0
+        flips = 0
+        qv = zero
+        for j in range(J):
+            m = microstep[p] + j
+            u_x = _uniform(step_table[m, 0], key, uniform_scale, half)
+            u_r = _uniform(step_table[m, 1], key, uniform_scale, half)
+            u_count_s = _uniform(step_table[m, 2], key, uniform_scale, half)
+            u_count_a = _uniform(step_table[m, 3], key, uniform_scale, half)
+            u_switch = _uniform(step_table[m, 4], key, uniform_scale, half)
+            u_accept = _uniform(step_table[m, 5], key, uniform_scale, half)
+            radius = np.sqrt(minus_two * np.log(u_x))
+            angle = two_pi * u_r
+            w_x = radius * np.cos(angle) * x_noise
+            w_r = radius * np.sin(angle) * r_noise
+
+            a_hat = min(max(recp, zero), action_max)
+            if hp:
+                alpha_drift, sigma_base, keep = human_drift, a[p], keep_human
+            else:
+                alpha_drift, sigma_base, keep = a_hat * x_drift_gain, a_hat, ai_keep_effort
+            sigma = sigma_base * sigma1 + sigma0
+            h_s = zero
+            h_a = zero
+            for k in range(K):
+                h_s += zp[0, k] * weights[k]
+                h_a += zp[1, k] * weights[k]
+            lam_s = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
+            lam_a = baseline_a + keep * (h_s * a_as + h_a * a_aa)
+            lam_max = max(lam_max, lam_s, lam_a)
+            big_l = lam_s + lam_a
+            gamma = (big_l / (big_l + one)) * gamma1 + gamma0
+            error_vol = (big_l / (big_l + error_vol_half)) * error_vol_gain + error_vol_base
+            variance = sigma * sigma + gamma * gamma
+            xs[j, p] = xp
+            humans[j, p] = one if hp else zero
+            a_hats[j, p] = a_hat
+            variances[j, p] = variance
+            y_x = alpha_drift + np.sqrt(variance) * w_x + xp * x_decay
+            y_r = rp * r_decay + error_vol * w_r
+            for k in range(K):
+                zp[0, k] *= decay[k]
+                zp[1, k] *= decay[k]
+
+            for channel in range(2):
+                u_count = u_count_s if channel == 0 else u_count_a
+                if u_count <= candidate_cdf[0]:
+                    continue
+                drawn = _poisson_count(candidate_cdf, u_count)
+                if drawn > capacity:
+                    bad = True
+                    drawn = capacity
+                lam = lam_s if channel == 0 else lam_a
+                for slot in range(drawn):
+                    row = (m * 2 + channel) * capacity + slot
+                    u_time = _uniform(candidate_table[row, 0], key, uniform_scale, half)
+                    u_thin = _uniform(candidate_table[row, 1], key, uniform_scale, half)
+                    u_mark = _uniform(candidate_table[row, 2], key, uniform_scale, half)
+                    if not u_thin * incident_bound < lam:
+                        continue
+                    age = (one - u_time) * dt
+                    if channel == 0:
+                        mark = mark_low_s + mark_width_s * u_mark
+                        y_x += -mark * np.exp(-jump_rate_s * age)
+                        qv += mark * mark
+                        rank = reported_s
+                        reported_s += 1
+                    else:
+                        mark = mark_low_a + mark_width_a * u_mark
+                        y_r += -mark * np.exp(-jump_rate_a * age)
+                        rank = reported_a
+                        reported_a += 1
+                    for k in range(K):
+                        zp[channel, k] += np.exp(-age * rates[k])
+                    counts[p, channel] += one
+                    if rank < report:
+                        ages[p, channel, rank] = age + np.float32(J - 1 - j) * dt
+                        mask[p, channel, rank] = True
+                    else:
+                        bad = True
+
+            if u_switch > switch_cdf[0]:
+                drawn = _poisson_count(switch_cdf, u_switch)
+                if drawn > capacity:
+                    bad = True
+                if u_accept > switch_keep ** np.float32(drawn):
+                    hp = not hp
+                    flips += 1
+            xp, rp = y_x, y_r
+            s = (xp - x_low) * inv_dx
+            cell = min(max(np.floor(s), zero), top_cell)
+            row = int(cell) + (m + 1) * cells
+            if xp >= x_low and xp <= x_high:
+                recp = pairs[row, 0] + (s - cell) * pairs[row, 1] + rp
+            else:
+                recp = tails[m + 1] + rp
+        x[p], r[p], rec[p], human[p] = xp, rp, recp, hp
+        z[p] = zp
+        jump_qv[p] = qv
+        switches[p] = np.float32(flips)
+        invalid[p] = bad or lam_max > incident_bound
+
+
+_KERNEL = []
+
+
+def _kernel():
+    """The interval kernel, compiled (or loaded from numba's cache) on first use."""
+    if not _KERNEL:
+        if not available():
+            raise ImportError(
+                "microstep='compiled' needs numba: pip install -e '.[fast]' "
+                "(or use microstep='eager')"
+            )
+        if "NUMBA_THREADING_LAYER" not in os.environ:
+            numba.config.THREADING_LAYER = "workqueue"
+        _KERNEL.append(numba.njit(parallel=True, cache=True, fastmath=False)(_interval))
+    return _KERNEL[0]
+
+
+def _array(value):
+    """A numpy view of a CPU tensor (inputs made contiguous; outputs are allocated so)."""
+    if isinstance(value, torch.Tensor):
+        return value.contiguous().numpy()
+    return value
+
+
+class CompiledInterval:
+    """The compiled twin of ``Simulator._interval_eager`` for one simulator (float32, CPU).
+
+    It uses as many threads as torch (``torch.get_num_threads()``).
+    """
+
+    def __init__(self, sim) -> None:
+        if sim.dtype != torch.float32 or sim.device.type != "cpu":
+            raise ValueError(
+                f"microstep='compiled' runs in float32 on the CPU, not in {sim.dtype} on "
+                f"{sim.device}; use microstep='eager' there"
+            )
+        _kernel()  # fail now, not at the first step, when numba is missing
+        self.sim = sim
+        p, lookup = sim.params, sim.lookup
+        values = {
+            "baseline_s": p.baseline[0], "baseline_a": p.baseline[1],
+            "a_ss": p.excitation_matrix[0][0], "a_sa": p.excitation_matrix[0][1],
+            "a_as": p.excitation_matrix[1][0], "a_aa": p.excitation_matrix[1][1],
+            "ai_keep_effort": 1.0 - p.ai_effort, "x_drift_gain": sim.x_drift_gain,
+            "x_decay": sim.x_decay, "r_decay": sim.r_decay, "x_noise": sim.x_noise_scale,
+            "r_noise": sim.r_noise_scale * p.error_vol_scale, "sigma0": p.sigma0,
+            "sigma1": p.sigma1, "gamma0": p.gamma0, "gamma1": p.gamma1,
+            "error_vol_base": p.error_vol_base, "error_vol_gain": p.error_vol_gain,
+            "error_vol_half": p.error_vol_half, "action_max": p.action_max,
+            "x_low": lookup.x_low, "x_high": lookup.x_high, "inv_dx": lookup.inv_dx,
+            "top_cell": lookup.cells - 1, "dt": p.microstep,
+            "incident_bound": p.incident_thinning_bound,
+            "switch_bound": p.switch_thinning_bound,
+            "mark_low_s": p.state_mark_low, "mark_low_a": p.action_mark_low,
+            "mark_width_s": p.state_mark_high - p.state_mark_low,
+            "mark_width_a": p.action_mark_high - p.action_mark_low,
+            "jump_rate_s": p.delta, "jump_rate_a": p.error_reversion,
+            "two_pi": 2.0 * math.pi, "uniform_scale": 2.0**-24, "one": 1.0, "zero": 0.0,
+            "half": 0.5, "minus_two": -2.0,
+        }
+        self.constants = tuple(np.float32(values[name]) for name in CONSTANTS)
+        self.tables = tuple(_array(t) for t in (
+            sim.kernel_weights[:, 0], sim.filter_decay[:, 0], sim.active_rates, lookup.cells,
+        ))
+        self.draws = tuple(_array(t) for t in (
+            sim.noise.microstep_bits, sim.noise.candidate_bits, sim.candidate_cdf,
+            sim.switch_cdf, lookup.pairs, lookup.tail,
+        ))
+
+    def __call__(self, state, a: torch.Tensor, e: torch.Tensor, nu: torch.Tensor):
+        from oversight_rl.physics.simulator import IntervalSteps
+
+        sim = self.sim
+        J, n, dtype = sim.steps_per_decision, a.shape[0], sim.dtype
+        x, r, rec = state.x.clone(), state.r.clone(), state.recommendation.clone()
+        human = state.regime == HUMAN
+        z = state.z.contiguous().clone()
+        counts = state.counts.clone()
+        xs, humans, a_hats, variances = (torch.empty(J, n, dtype=dtype) for _ in range(4))
+        jump_qv, switches = torch.empty(n, dtype=dtype), torch.empty(n, dtype=dtype)
+        size = sim.max_reported_incidents
+        ages = torch.zeros(n, 2, size, dtype=dtype)
+        mask = torch.zeros(n, 2, size, dtype=torch.bool)
+        invalid = torch.empty(n, dtype=torch.bool)
+        numba.set_num_threads(min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
+        _kernel()(self.constants, *self.tables, *(_array(v) for v in (
+            x, r, rec, human, z, counts, state.microstep, sim.noise.key_bits(state.key), a, e,
+            nu,
+        )), *self.draws, *(_array(v) for v in (
+            xs, humans, a_hats, variances, jump_qv, switches, ages, mask, invalid,
+        )))
+        return IntervalSteps(
+            x=x, r=r, z=z, recommendation=rec, human=human.to(dtype), humans=humans,
+            a_hats=a_hats, variances=variances, xs=xs, counts=counts, jump_qv=jump_qv,
+            switches=switches, incident_ages=ages, incident_mask=mask, invalid=invalid,
+        )

@@ -1,0 +1,112 @@
+"""The compiled interval (numba) against the eager reference: the same paths to rounding and
+the same discrete events on fixed seeds, the same flags on stressed paths, clear errors."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+import torch
+
+from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.physics import compiled
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.simulator import Simulator
+
+pytest.importorskip("numba")
+
+EXACT = ("regime", "counts", "invalid", "microstep")
+CLOSE = ("x", "r", "recommendation", "qv", "z")
+
+
+def _episode(params, recommender, microstep, n, seed, actions, **kwargs):
+    """Every interval of one episode from mixed initial regimes: states and outcomes."""
+    sim = Simulator(params, recommender, microstep=microstep, **kwargs)
+    state = sim.initial_state(torch.arange(n), torch.arange(n) % 2, seed=seed)
+    states, outcomes = [], []
+    for action in actions:
+        state, outcome = sim.advance(state, action)
+        states.append(state)
+        outcomes.append(outcome)
+    return states, outcomes
+
+
+def _actions(n, decisions, seed):
+    """Random controls in their boxes, switching intensities up to 2 (many switches)."""
+    g = torch.Generator().manual_seed(seed)
+    high = torch.tensor([1.0, 1.0, 2.0])
+    return [torch.rand(n, 3, generator=g) * high for _ in range(decisions)]
+
+
+def _compare(eager, fast, atol):
+    for (se, oe), (sc, oc) in zip(zip(*eager), zip(*fast)):
+        for name in EXACT:
+            assert torch.equal(getattr(se, name), getattr(sc, name)), name
+        for name in CLOSE:
+            torch.testing.assert_close(getattr(sc, name), getattr(se, name), atol=atol, rtol=0)
+        assert torch.equal(oe.incident_mask, oc.incident_mask)
+        assert torch.equal(oe.switches, oc.switches)
+        torch.testing.assert_close(oc.incident_ages, oe.incident_ages, atol=1e-6, rtol=0)
+        torch.testing.assert_close(oc.reward_components, oe.reward_components, atol=atol, rtol=0)
+        torch.testing.assert_close(oc.intensity, oe.intensity, atol=atol, rtol=1e-5)
+
+
+@pytest.mark.parametrize("seed", [0, 11])
+def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommender, seed):
+    """A whole episode of 256 paths under random controls: discrete events (regimes, counts,
+    incident reports, switches, flags) identical; continuous state and rewards to rounding."""
+    params = ModelParams()
+    actions = _actions(256, params.decisions_per_episode, seed)
+    eager = _episode(params, recommender, "eager", 256, seed, actions)
+    fast = _episode(params, recommender, "compiled", 256, seed, actions)
+    _compare(eager, fast, atol=1e-4)
+    final = eager[0][-1]
+    assert final.counts.sum() > 1000 and eager[0][-1].regime.float().mean() not in (0.0, 1.0)
+    assert sum(o.switches.sum() for o in eager[1]) > 1000
+
+
+def test_compiled_interval_flags_the_same_invalid_paths(recommender):
+    """An explosive excitation and a one-slot report: thinning-bound breaks and report overflows
+    flag the same paths in both."""
+    params = ModelParams(excitation_scale=2.4)
+    actions = [torch.tensor([[0.2, 0.0, 0.0]]).expand(128, 3)] * 40
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the explosive-process warning
+        shared = recommender if recommender.solves(params) else NominalRecommender(params)
+        eager = _episode(params, shared, "eager", 128, 5, actions, max_reported_incidents=1)
+        fast = _episode(params, shared, "compiled", 128, 5, actions, max_reported_incidents=1)
+    invalid = eager[0][-1].invalid
+    assert 0 < int(invalid.sum()) < 128
+    for se, sc in zip(eager[0], fast[0]):
+        assert torch.equal(se.invalid, sc.invalid)
+        assert torch.equal(se.counts, sc.counts)
+
+
+def test_evaluation_with_the_compiled_interval_agrees(recommender):
+    """The evaluator on 64 pure-AI paths: the same incidents per path, objectives to rounding."""
+    records = {
+        microstep: Evaluator(EnvSpec(recommender=recommender, microstep=microstep), paths=64,
+                             seed=3, starts=["ai_start"], progress=False).run(PureAIPolicy())
+        for microstep in ("eager", "compiled")
+    }
+    eager, fast = records["eager"]["ai_start"], records["compiled"]["ai_start"]
+    assert torch.equal(eager["incidents"], fast["incidents"])
+    torch.testing.assert_close(fast["objective"], eager["objective"], atol=1e-3, rtol=0)
+
+
+def test_bad_microstep_settings_fail_clearly(recommender, monkeypatch):
+    with pytest.raises(ValueError, match=r"microstep='fused' is not supported.*eager"):
+        Simulator(ModelParams(), recommender, microstep="fused")
+    with pytest.raises(ValueError, match=r"float32 on the CPU.*torch.float64"):
+        Simulator(ModelParams(), recommender, torch.float64, microstep="compiled")
+    with pytest.raises(ValueError, match=r"env.microstep='fused' is not supported"):
+        EnvConfig(microstep="fused")
+    with pytest.raises(ValueError, match=r"env.microstep='compiled' runs in float32.*float64"):
+        EnvConfig(microstep="compiled", dtype="float64")
+    monkeypatch.setattr(compiled, "_KERNEL", [])
+    monkeypatch.setattr(compiled, "available", lambda: False)
+    with pytest.raises(ImportError, match=r"pip install -e '\.\[fast\]'"):
+        Simulator(ModelParams(), recommender, microstep="compiled")
