@@ -19,6 +19,7 @@ Uniforms carry 24 random bits (in float32 and float64 alike).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import torch
@@ -78,11 +79,9 @@ class CommonNoise:
     ) -> None:
         self.channels = channels
         self.capacity = capacity
-        counters = as_int32(torch.arange(microsteps_per_episode * MICROSTEP_DRAWS)).to(device)
-        self._microstep_table = fmix32(fmix32(counters)).view(-1, MICROSTEP_DRAWS)
-        n_candidate = microsteps_per_episode * channels * capacity * CANDIDATE_DRAWS
-        counters = as_int32(torch.arange(n_candidate) + _CANDIDATE_OFFSET).to(device)
-        self._candidate_table = fmix32(fmix32(counters)).view(-1, CANDIDATE_DRAWS)
+        self._microstep_table, self._candidate_table = _counter_tables(
+            microsteps_per_episode, channels, capacity, str(torch.device(device))
+        )
 
     @property
     def microstep_bits(self) -> torch.Tensor:
@@ -121,6 +120,19 @@ class CommonNoise:
         given by its path key and its row ``(microstep * channels + channel) * capacity + slot``
         (episode microstep, channel, candidate slot)."""
         return fmix32(self._candidate_table.index_select(0, row) ^ keys[:, None])
+
+
+@functools.lru_cache(maxsize=8)
+def _counter_tables(
+    microsteps_per_episode: int, channels: int, capacity: int, device: str
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The hashed per-microstep and per-candidate counter tables (read-only; built once per
+    process for each shape and device)."""
+    counters = as_int32(torch.arange(microsteps_per_episode * MICROSTEP_DRAWS)).to(device)
+    microstep_table = fmix32(fmix32(counters)).view(-1, MICROSTEP_DRAWS)
+    n_candidate = microsteps_per_episode * channels * capacity * CANDIDATE_DRAWS
+    counters = as_int32(torch.arange(n_candidate) + _CANDIDATE_OFFSET).to(device)
+    return microstep_table, fmix32(fmix32(counters)).view(-1, CANDIDATE_DRAWS)
 
 
 def box_muller(u1: torch.Tensor, u2: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

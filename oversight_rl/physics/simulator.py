@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import warnings
+import weakref
 from dataclasses import dataclass, fields
 
 import torch
@@ -60,6 +61,9 @@ class SimState:
         return SimState(**merged)
 
 
+_LOOKUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # recommender -> lookups
+
+
 class RecommenderLookup:
     """``a*(t_m, x)`` at the microstep times ``t_m = m dt``, fast enough for the inner loop.
 
@@ -83,6 +87,18 @@ class RecommenderLookup:
         self.inv_dx = self.cells / (self.x_high - self.x_low)
         beyond = torch.full_like(t, 2.0 * abs(self.x_high) + 1.0)
         self.tail = recommender.action(t, beyond).to(dtype=dtype, device=device)
+
+    @classmethod
+    def shared(
+        cls, recommender: NominalRecommender, params: ModelParams, dtype: torch.dtype, device
+    ) -> RecommenderLookup:
+        """The lookup of ``recommender`` on the microstep grid of ``params``, built once per
+        process for each grid, dtype and device (every env of a run shares it; read-only)."""
+        key = (params.microstep, params.microsteps_per_episode, dtype, torch.device(device))
+        built = _LOOKUPS.setdefault(recommender, {})
+        if key not in built:
+            built[key] = cls(recommender, params, dtype, device)
+        return built[key]
 
     def at(self, microstep: torch.Tensor, count: int) -> _LookupRows:
         """The rows of ``count`` consecutive microsteps from ``microstep[p]`` for each path."""
@@ -209,7 +225,7 @@ class Simulator:
             (1.0 - math.exp(-2.0 * p.error_reversion * dt)) / (2.0 * p.error_reversion)
         )
         ks = torch.arange(self.capacity + 1, dtype=torch.float64)
-        self.lookup = RecommenderLookup(self.recommender, p, dtype, self.device)
+        self.lookup = RecommenderLookup.shared(self.recommender, p, dtype, self.device)
         self.candidate_cdf = t(poisson.cdf(ks.numpy(), p.incident_thinning_bound * dt))
         self.switch_cdf = t(poisson.cdf(ks.numpy(), p.switch_thinning_bound * dt))
         self._compiled = compiled.CompiledInterval(self) if microstep == "compiled" else None
