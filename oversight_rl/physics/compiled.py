@@ -4,7 +4,8 @@
 <oversight_rl.physics.simulator.Simulator>` does, one path at a time with its state in
 registers, the paths spread over the cores (``prange``) when torch has more than one thread:
 the counter-based draws of each microstep and of each incident candidate (the same hashes of
-:mod:`oversight_rl.physics.noise`, so the same uniforms bit for bit), the frozen coefficients,
+:mod:`oversight_rl.physics.noise`, so the same uniforms bit for bit; a draw that cannot change
+the outcome, such as the time and mark of a rejected candidate, is not computed), the frozen coefficients,
 the exact OU steps, thinning, the filter jumps, the relaxed switches, the counts, the jump
 quadratic variation and the incident report. The reward is assembled afterwards in torch by the
 code that serves both paths.
@@ -114,7 +115,6 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
             u_count_s = _uniform(step_table[m, 2], key, uniform_scale, half)
             u_count_a = _uniform(step_table[m, 3], key, uniform_scale, half)
             u_switch = _uniform(step_table[m, 4], key, uniform_scale, half)
-            u_accept = _uniform(step_table[m, 5], key, uniform_scale, half)
             radius = np.sqrt(minus_two * np.log(u_x))
             angle = two_pi * u_r
             w_x = radius * np.cos(angle) * x_noise
@@ -159,11 +159,11 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
                 lam = lam_s if channel == 0 else lam_a
                 for slot in range(drawn):
                     row = (m * 2 + channel) * capacity + slot
-                    u_time = _uniform(candidate_table[row, 0], key, uniform_scale, half)
                     u_thin = _uniform(candidate_table[row, 1], key, uniform_scale, half)
-                    u_mark = _uniform(candidate_table[row, 2], key, uniform_scale, half)
                     if not u_thin * incident_bound < lam:
-                        continue
+                        continue  # rejected: its time and mark are never needed
+                    u_time = _uniform(candidate_table[row, 0], key, uniform_scale, half)
+                    u_mark = _uniform(candidate_table[row, 2], key, uniform_scale, half)
                     age = (one - u_time) * dt
                     if channel == 0:
                         mark = mark_low_s + mark_width_s * u_mark
@@ -189,6 +189,7 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
                 drawn = _poisson_count(switch_cdf, u_switch)
                 if drawn > capacity:
                     bad = True
+                u_accept = _uniform(step_table[m, 5], key, uniform_scale, half)
                 if u_accept > switch_keep ** np.float32(drawn):
                     hp = not hp
                     flips += 1
