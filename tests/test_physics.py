@@ -150,3 +150,22 @@ def test_human_time_and_cost_accounting(make_env):
     assert (human_time >= 0).all() and (human_time <= p.horizon + 1e-9).all()
     effort = torch.stack([o.human_effort for o in outcomes]).sum(0)
     torch.testing.assert_close(effort, e * human_time)
+
+
+def test_simulators_share_their_start_up_tables(recommender):
+    """The recommender's microstep lookup and the hashed counter tables are built once per
+    process: a second simulator reuses them (same objects), another dtype builds its own."""
+    from oversight_rl.physics.simulator import Simulator
+
+    p = ModelParams()
+    first, second = Simulator(p, recommender), Simulator(p, recommender)
+    assert second.lookup is first.lookup
+    assert second.noise.microstep_bits.equal(first.noise.microstep_bits)
+    assert second.noise._candidate_table is first.noise._candidate_table
+    double = Simulator(p, recommender, torch.float64)
+    assert double.lookup is not first.lookup and double.lookup.pairs.dtype == torch.float64
+    x = torch.linspace(-14.0, 14.0, 57, dtype=torch.float64)
+    steps = torch.full_like(x, 37, dtype=torch.long)
+    torch.testing.assert_close(
+        double.recommendation(steps, x), recommender.action(steps * p.microstep, x).double()
+    )
