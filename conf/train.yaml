@@ -1,5 +1,6 @@
 # python -m oversight_rl.train [algo=hawkes_ppo|ppo|hawkes_sac|sac|hawkes_ddpg|ddpg] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
 #   resume=<run folder>   continue an interrupted run where its last checkpoint stopped
+#   resume=auto           (with a fixed hydra.sweep.dir) continue, skip or start each job
 defaults:
   - env: baseline
   - eval: training
@@ -13,7 +14,9 @@ defaults:
   - experiment: paper
 
 seed: 0                         # training seed: initial weights, exploration, training paths
-resume: null                    # a run folder (or checkpoint file) to continue
+resume: null                    # a run folder (or checkpoint file) to continue; `auto`: the
+                                # job's own folder continues from its checkpoint, is skipped
+                                # if finished, or starts (multiruns that span sessions)
 stop_after_transitions: null    # stop (resumably) after this many transitions in total
 checkpoint_interval: 786432     # transitions between resumable checkpoints (checkpoints/last.pt;
                                 # also written at the end, at a stop and at a Ctrl-C)
@@ -28,7 +31,7 @@ hydra:
     chdir: false
   # resume=<run> writes into that run's folder (this attempt's composed config and overrides
   # go to <run>/.hydra/resume-<date>/; the log appends to <run>/train.log)
-  output_subdir: ${oversight_rl.resume_subdir:${resume},${now:%Y-%m-%d_%H-%M-%S}}
+  output_subdir: ${oversight_rl.resume_subdir:${resume},${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
   run:
     dir: ${oversight_rl.resume_folder:${resume},outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:

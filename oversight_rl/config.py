@@ -19,11 +19,14 @@ from omegaconf import OmegaConf
 from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.envs.factory import EnvConfig
 
+AUTO = "auto"  # resume=auto: continue, skip or start the run in the job's own folder
+
 
 def resume_folder(resume: str | None, fresh: str) -> str:
     """Hydra's run folder: a resumed run's own folder (``resume`` is a run folder or one of its
-    checkpoint files), else ``fresh``."""
-    if not resume:
+    checkpoint files), else ``fresh`` (also for ``resume=auto``, which works in the job's
+    folder)."""
+    if not resume or resume == AUTO:
         return fresh
     path = Path(resume)
     if path.suffix == ".pt" and path.parent.name == "checkpoints":
@@ -31,9 +34,14 @@ def resume_folder(resume: str | None, fresh: str) -> str:
     return str(path)
 
 
-def resume_subdir(resume: str | None, stamp: str) -> str:
+def resume_subdir(resume: str | None, stamp: str, output_dir: str | None = None) -> str:
     """Hydra's output subfolder: ``.hydra``, or ``.hydra/resume-<stamp>`` for a resumed run (so
-    that the composed config of the run's start stays as it was)."""
+    that the composed config of the run's start stays as it was). With ``resume=auto``, a run
+    resumes when ``output_dir`` already holds a checkpoint or a finished run."""
+    if resume == AUTO:
+        folder = Path(output_dir or ".")
+        resume = (folder / "checkpoints" / "last.pt").exists() or (
+            folder / "run_info.json").exists()
     return f".hydra/resume-{stamp}" if resume else ".hydra"
 
 

@@ -374,3 +374,32 @@ def test_a_multirun_of_two_configurations_gives_the_table(launcher, tmp_path):
         assert "2_switch_fee_2_seed0" in written["table.md"].read_text()
     else:
         assert "MISSING configuration switch_fee_2" in problems
+
+
+def test_resume_auto_lets_a_multirun_span_sessions(tmp_path):
+    """``resume=auto`` with a fixed sweep folder: a stopped job continues from its checkpoint,
+    a finished job is skipped (its files untouched), a new job starts."""
+    sweep = tmp_path / "sweep"
+    budget = [o for o in BUDGET if not o.startswith("collector.total_transitions")]
+    args = [*_config_args(tmp_path), "--multirun", "experiment=sensitivity",
+            "sensitivity=baseline", "resume=auto", *budget, "collector.total_transitions=128",
+            f"hydra.sweep.dir={sweep}"]
+    job = sweep / "0_baseline_seed0"
+    first = _train([*args, "stop_after_transitions=64"])
+    assert first.returncode == 0, first.stdout[-3000:] + first.stderr[-3000:]
+    info = json.loads((job / "run_info.json").read_text())
+    assert info["status"] == "stopped" and info["transitions"] == 64
+    assert not (job / "summary.json").exists()
+    second = _train(args)
+    assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
+    info = json.loads((job / "run_info.json").read_text())
+    assert info["status"] == "finished" and info["transitions"] == 128
+    assert [h["transitions"] for h in info["dev_history"]] == [64, 128]
+    assert len(list((job / ".hydra").glob("resume-*"))) == 1  # the first start's .hydra kept
+    assert "resuming after 64 transitions" in (job / "train.log").read_text()
+    summary = (job / "summary.json").read_bytes()
+    third = _train(args)
+    assert third.returncode == 0, third.stdout[-3000:] + third.stderr[-3000:]
+    assert "has finished; skipped" in (job / "train.log").read_text()
+    assert (job / "summary.json").read_bytes() == summary
+    assert json.loads((job / "run_info.json").read_text())["status"] == "finished"

@@ -9,6 +9,7 @@
 #   python -m oversight_rl.train --multirun experiment=sensitivity sensitivity=baseline,excitation_1.5
 #   python -m oversight_rl.train --multirun experiment=sensitivity hydra/launcher=local   # 2 at a time
 #   python -m oversight_rl.study outputs/multirun/train/<date>                     # table 2, contrasts
+#   ... resume=auto hydra.sweep.dir=<folder>   # re-run the same command: jobs continue or are skipped
 #
 # A `sensitivity=...` on the command line replaces the sweep below (the command line wins).
 defaults:

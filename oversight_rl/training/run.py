@@ -25,6 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from oversight_rl.analysis import report
 from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.analysis.study import configuration_label
+from oversight_rl.config import AUTO
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.run_folder import (
     RunInterrupted,
@@ -144,6 +145,22 @@ def _resume(cfg: DictConfig, overrides: list[str] | None = None,
     for key in RESUME_OVERRIDABLE:
         saved[key] = cfg.get(key)
     return saved, run_dir, checkpoint
+
+
+def _auto_resume(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, dict | None]:
+    """``resume=auto``: the run in ``run_dir`` is skipped when it has finished (its summary is
+    returned; an invalid one raises), continues from its last checkpoint when it has one, and
+    starts otherwise."""
+    info = run_dir / "run_info.json"
+    if info.exists() and json.loads(info.read_text()).get("status") == "finished":
+        log.info("resume=auto: %s has finished; skipped (resume=%s re-runs its report)",
+                 run_dir, run_dir)
+        return cfg, read_summary(run_dir, "resume=auto")
+    cfg = cfg.copy()
+    checkpoint = run_dir / "checkpoints" / "last.pt"
+    cfg.resume = str(run_dir) if checkpoint.exists() else None
+    log.info("resume=auto: %s", f"continuing {run_dir}" if checkpoint.exists() else "a new run")
+    return cfg, None
 
 
 def _learner_line(state: dict[str, float]) -> str:
@@ -274,6 +291,10 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
     wall0 = time.perf_counter()
     git_commit()  # the commit of the run's start, recorded in run_info.json at its end
     checkpoint = None
+    if cfg.get("resume") == AUTO:
+        cfg, finished = _auto_resume(cfg, Path(run_dir))
+        if finished is not None:
+            return finished
     if cfg.get("resume"):
         job = _hydra_job()
         choices = None
