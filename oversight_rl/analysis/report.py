@@ -76,7 +76,8 @@ def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> P
     AI start and Human start side by side."""
     methods = list(results)
     x = np.arange(len(methods))
-    fig, axes = plt.subplots(1, len(COMPARISON), figsize=(4.2 * len(COMPARISON), 3.6))
+    width = max(4.2, 0.5 * len(methods) + 0.8)  # panels widen with the number of methods
+    fig, axes = plt.subplots(1, len(COMPARISON), figsize=(width * len(COMPARISON), 3.6))
     starts = list(STARTS)
     for ax, (key, title) in zip(axes, COMPARISON):
         for j, start in enumerate(starts):
@@ -99,7 +100,7 @@ def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> P
             )
             err = np.nan_to_num(np.vstack([mean - low, high - mean]))
             ax.errorbar(idx, mean, yerr=err, fmt="o", capsize=4, label=START_LABELS[start])
-        ax.set_xticks(x, methods, rotation=20, ha="right")
+        ax.set_xticks(x, methods, rotation=20 if len(methods) <= 6 else 45, ha="right")
         ax.set_title(title)
         ax.grid(alpha=0.3)
     axes[0].legend()
@@ -136,7 +137,7 @@ def plot_development_curves(runs: dict[str, dict], path: Path) -> Path:
     a ring marks the selected checkpoint."""
     panels = (("value", "equal-weight mean (selection)"), *(
         (start, START_LABELS[start]) for start in STARTS))
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.6), sharey=True)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.0), sharey=True)
     for method, run in runs.items():
         history = run["dev_history"]
         steps = np.array([h["transitions"] for h in history], dtype=float) / 1e6
@@ -150,9 +151,12 @@ def plot_development_curves(runs: dict[str, dict], path: Path) -> Path:
         ax.set_xlabel("transitions (millions)")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("development objective")
-    axes[0].legend(fontsize=8)
+    handles, labels = axes[0].get_legend_handles_labels()
+    rows = -(-len(labels) // 6)  # at most 6 methods per legend row, below the panels
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=9,
+               frameon=False)
     fig.suptitle("Development curves (ring: selected checkpoint)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06 * rows + 0.02, 1, 1))
     return _save(fig, path)
 
 
