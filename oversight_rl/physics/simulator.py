@@ -369,15 +369,7 @@ class Simulator:
         ages, mask, overflow = self._report(cand, hits, n)
         broke_bound = (steps.lam_max > p.incident_thinning_bound).any(0)
         return IntervalSteps(
-            x=steps.x,
-            r=steps.r,
-            z=steps.z,
-            recommendation=steps.recommendation,
-            human=steps.human,
-            humans=steps.humans,
-            a_hats=steps.a_hats,
-            variances=steps.variances,
-            xs=steps.xs,
+            **{f.name: getattr(steps, f.name) for f in fields(_MicrostepPaths)},
             counts=counts,
             jump_qv=jump_qv,
             switches=noise.flips.sum(0).to(self.dtype),
@@ -545,9 +537,8 @@ class Simulator:
 
 
 @dataclass
-class IntervalSteps:
-    """What the microsteps of one interval produce, before the reward is assembled (the
-    eager reference and the compiled interval both return it)."""
+class _MicrostepPaths:
+    """The paths at the end of an interval's microsteps and their per-microstep record."""
 
     x: torch.Tensor  # [n] at the interval end
     r: torch.Tensor
@@ -558,6 +549,13 @@ class IntervalSteps:
     a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
     variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
     xs: torch.Tensor  # [J, n] X at the start of each microstep
+
+
+@dataclass
+class IntervalSteps(_MicrostepPaths):
+    """What the microsteps of one interval produce, before the reward is assembled (the
+    eager reference and the compiled interval both return it)."""
+
     counts: torch.Tensor  # [n, 2] incident counts at the interval end
     jump_qv: torch.Tensor  # [n] sum of the squared state marks of the interval
     switches: torch.Tensor  # [n] realised switches
@@ -567,18 +565,9 @@ class IntervalSteps:
 
 
 @dataclass
-class _MicrostepResult:
+class _MicrostepResult(_MicrostepPaths):
     """What the eager microstep loop hands back to :meth:`Simulator._interval_eager`."""
 
-    x: torch.Tensor  # [n] at the interval end
-    r: torch.Tensor
-    z: torch.Tensor  # [n, 2, K] active filters
-    recommendation: torch.Tensor  # a*(t, X) + R at the interval end
-    human: torch.Tensor  # [n] 1.0 in Human mode at the interval end
-    humans: torch.Tensor  # [J, n] 1.0 in Human mode during each microstep
-    a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
-    variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
-    xs: torch.Tensor  # [J, n] X at the start of each microstep
     lam_max: torch.Tensor  # [2, n] largest intensity over the microsteps
     hits: torch.Tensor  # indices of the accepted candidates, in microstep order
 
