@@ -2,7 +2,7 @@
 
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--microstep eager compiled] [--decisions 160] [--repeats 3] [--warmup 10]
-        [--profile-decisions 20] [--seed 2024] [--threads N] [--json PATH]
+        [--profile-decisions 20] [--seed 2024] [--threads N] [--kernel-threads N] [--json PATH]
     python -m oversight_rl.bench train [--rounds 3] [--threads N] [--dev] [--json PATH]
         [Hydra overrides, e.g. algo=ppo]
 
@@ -48,10 +48,12 @@ from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.cli import entry_point
 from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
+from oversight_rl.physics import compiled
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI
 from oversight_rl.physics.simulator import MICROSTEPS
+from oversight_rl.threads import use_threads
 
 LAYERS = {
     "a": "(a) Simulator.advance",
@@ -74,6 +76,7 @@ def _machine() -> dict:
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "torch_interop_threads": torch.get_num_interop_threads(),
+        "kernel_threads": compiled.threads(),
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": torchrl.__version__,
@@ -343,8 +346,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
         raise SystemExit(f"--decisions must be in [1, {full}], got {args.decisions}")
     if args.repeats < 1 or args.warmup < 0 or args.profile_decisions < 1:
         raise SystemExit("--repeats and --profile-decisions must be >= 1, --warmup >= 0")
-    if args.threads:
-        torch.set_num_threads(args.threads)
+    use_threads(args.threads, args.kernel_threads)
     machine = _machine()
     config = {
         "batches": args.batch, "dtype": args.dtype, "decisions": args.decisions,
@@ -355,7 +357,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
     print(f"torch {machine['torch']} threads {machine['torch_threads']} (interop "
-          f"{machine['torch_interop_threads']}), torchrl {machine['torchrl']}, "
+          f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}), torchrl {machine['torchrl']}, "
           f"python {machine['python']}")
     print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
           f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
@@ -423,6 +425,8 @@ def main(argv: list[str] | None = None) -> None:
                      help="decisions of the 'where the time goes' section")
     sim.add_argument("--seed", type=int, default=2024)
     sim.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's)")
+    sim.add_argument("--kernel-threads", type=int,
+                     help="threads of the compiled microsteps (default: as torch)")
     sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     sim.set_defaults(func=bench_sim)
     sub.add_parser(

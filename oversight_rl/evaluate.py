@@ -16,14 +16,13 @@ import time
 from pathlib import Path
 
 import hydra
-import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.stats import format_table
-from oversight_rl.checks import check_range, structured
+from oversight_rl.checks import structured
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
@@ -35,6 +34,7 @@ from oversight_rl.run_folder import (
     write_json,
     write_summary,
 )
+from oversight_rl.threads import use_threads
 
 register_configs()
 log = logging.getLogger(__name__)
@@ -44,10 +44,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     """Evaluate the configured policy and write the run folder; returns the summary."""
     settings: EvalConfig = structured(EvalConfig, cfg.eval, "eval")
     spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
-    threads = cfg.get("threads")
-    if threads is not None:
-        check_range("threads", threads, 1, integer=True)
-        torch.set_num_threads(threads)
+    use_threads(cfg.get("threads"), cfg.get("kernel_threads"))
     if cfg.get("checkpoint"):
         from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
 

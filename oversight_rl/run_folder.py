@@ -16,6 +16,7 @@ import torch
 import torchrl
 
 import oversight_rl
+from oversight_rl.physics import compiled
 
 
 def _plain(value):
@@ -138,8 +139,10 @@ def run_metadata(seed: int, **extra) -> dict:
             "torch": torch.__version__,
             "torchrl": torchrl.__version__,
             "tensordict": tensordict.__version__,
+            "numba": compiled.numba_version(),
         },
-        "machine": {"platform": platform.platform(), "threads": torch.get_num_threads()},
+        "machine": {"platform": platform.platform(), "threads": torch.get_num_threads(),
+                    "kernel_threads": compiled.threads()},
         **extra,
     }
 

@@ -15,6 +15,7 @@ from oversight_rl.physics import compiled
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.simulator import Simulator
+from oversight_rl.threads import use_threads
 
 pytest.importorskip("numba")
 
@@ -110,3 +111,28 @@ def test_bad_microstep_settings_fail_clearly(recommender, monkeypatch):
     monkeypatch.setattr(compiled, "available", lambda: False)
     with pytest.raises(ImportError, match=r"pip install -e '\.\[fast\]'"):
         Simulator(ModelParams(), recommender, microstep="compiled")
+
+
+def test_the_kernel_threads_do_not_change_the_numbers(recommender):
+    """Each path is walked by one thread: one or two kernel threads give the same numbers."""
+    params = ModelParams()
+    actions = _actions(96, 16, 4)
+    runs = []
+    try:
+        for threads in (1, 2):
+            use_threads(None, threads)
+            assert compiled.threads() == min(threads, compiled.numba.config.NUMBA_NUM_THREADS)
+            runs.append(_episode(params, recommender, "compiled", 96, 4, actions))
+    finally:
+        use_threads(None, None)
+    assert compiled.threads() == min(torch.get_num_threads(),
+                                     compiled.numba.config.NUMBA_NUM_THREADS)
+    for (s1, o1), (s2, o2) in zip(zip(*runs[0]), zip(*runs[1])):
+        for name in EXACT + CLOSE:
+            assert torch.equal(getattr(s1, name), getattr(s2, name)), name
+        assert torch.equal(o1.reward_components, o2.reward_components)
+        assert torch.equal(o1.intensity, o2.intensity)
+    with pytest.raises(ValueError, match=r"kernel_threads=0 is out of range; allowed: integers"):
+        use_threads(1, 0)
+    with pytest.raises(ValueError, match=r"^threads=1.5 is out of range; allowed: integers"):
+        use_threads(1.5, None)

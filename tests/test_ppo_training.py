@@ -97,6 +97,7 @@ ORACLE_REPORT = Path(__file__).resolve().parents[1] / "outputs" / "reports" / "o
         (["collector.envs=63"], r"collector.envs=63 is out of range; allowed: even integers"),
         (["eval.dev_seed=0"], r"eval.dev_seed=0 equals the training seed"),
         (["logger.backend=mlflow"], r"logger.backend='mlflow' is unknown"),
+        (["kernel_threads=0"], r"kernel_threads=0 is out of range; allowed: integers in \[1, inf\)"),
         (["algo.learner=nope"], r"algo.learner='nope' is unknown"),
         # the off-policy learners' own checks
         (["algo=sac", "algo.buffer_size=100"], r"algo.buffer_size=100 is out of range"),

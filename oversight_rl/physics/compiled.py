@@ -1,14 +1,15 @@
 """One decision interval as a compiled per-path loop (numba, CPU, float32).
 
-:func:`interval` does what :meth:`Simulator._interval_eager
+:class:`CompiledInterval` does what :meth:`Simulator._interval_eager
 <oversight_rl.physics.simulator.Simulator>` does, one path at a time with its state in
-registers, the paths spread over the cores (``prange``) when torch has more than one thread:
-the counter-based draws of each microstep and of each incident candidate (the same hashes of
-:mod:`oversight_rl.physics.noise`, so the same uniforms bit for bit; a draw that cannot change
-the outcome, such as the time and mark of a rejected candidate, is not computed), the frozen coefficients,
-the exact OU steps, thinning, the filter jumps, the relaxed switches, the counts, the jump
-quadratic variation and the incident report. The reward is assembled afterwards in torch by the
-code that serves both paths.
+registers, the paths spread over the kernel's threads (``prange``; :func:`set_threads`, by
+default as many as torch): the counter-based draws of each microstep and of each incident
+candidate (the same hashes of :mod:`oversight_rl.physics.noise`, so the same uniforms bit for
+bit; a draw that cannot change the outcome, such as the time and mark of a rejected candidate,
+is not computed), the frozen coefficients, the exact OU steps, thinning, the filter jumps, the
+relaxed switches, the counts, the jump quadratic variation, the incident report, the eight
+reward components and the intensity at the interval end. Only the bookkeeping of the new state
+is left to torch, in the code that serves both.
 
 The two agree to rounding, with the same discrete events on fixed seeds (tested): the same
 operations in the same order in float32, but the compiled ``exp``, ``log``, ``sin``, ``cos``,
@@ -33,6 +34,8 @@ import os
 import numpy as np
 import torch
 
+from oversight_rl.checks import check_range
+from oversight_rl.physics.params import REWARD_COMPONENTS
 from oversight_rl.physics.regimes import HUMAN
 
 try:
@@ -46,7 +49,10 @@ CONSTANTS = (
     "gamma1", "error_vol_base", "error_vol_gain", "error_vol_half", "action_max", "x_low",
     "x_high", "inv_dx", "top_cell", "dt", "incident_bound", "switch_bound", "mark_low_s",
     "mark_low_a", "mark_width_s", "mark_width_a", "jump_rate_s", "jump_rate_a", "two_pi",
-    "uniform_scale", "one", "zero", "half", "minus_two",
+    "uniform_scale", "one", "zero", "half", "minus_two", "running_linear", "running_tanh",
+    "tanh_center", "ai_fixed_cost", "terminal_linear", "terminal_tanh", "human_fixed_cost",
+    "human_action_cost", "human_effort_cost", "switch_rate_cost_half", "interval_length",
+    "switch_fee", "qv_half",
 )
 _M1, _M2, _MASK = 0x85EBCA6B, 0xC2B2AE35, 0xFFFFFFFF
 
@@ -54,6 +60,11 @@ _M1, _M2, _MASK = 0x85EBCA6B, 0xC2B2AE35, 0xFFFFFFFF
 def available() -> bool:
     """Whether numba is installed (the compiled interval needs it)."""
     return importlib.util.find_spec("numba") is not None
+
+
+def numba_version() -> str | None:
+    """numba's version, or None when it is not installed."""
+    return numba.__version__ if numba is not None else None
 
 
 def _njit(**options):
@@ -82,16 +93,19 @@ def _poisson_count(cdf, u):  # pragma: no cover (compiled)
     return count
 
 
-def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, microstep, keys,
-              a, e, nu, step_table, candidate_table, candidate_cdf, switch_cdf, pairs, tails,
-              xs, humans, a_hats, variances, jump_qv, switches, ages, mask, invalid
-              ):  # pragma: no cover (compiled)
+def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, counts,
+              microstep, keys, a, e, nu, step_table, candidate_table, candidate_cdf, switch_cdf,
+              pairs, tails, components, human_time, diffusion_qv, jump_qv, switches, intensity,
+              ages, mask, invalid):  # pragma: no cover (compiled)
     (baseline_s, baseline_a, a_ss, a_sa, a_as, a_aa, ai_keep_effort, x_drift_gain, x_decay,
      r_decay, x_noise, r_noise, sigma0, sigma1, gamma0, gamma1, error_vol_base, error_vol_gain,
      error_vol_half, action_max, x_low, x_high, inv_dx, top_cell, dt, incident_bound,
      switch_bound, mark_low_s, mark_low_a, mark_width_s, mark_width_a, jump_rate_s, jump_rate_a,
-     two_pi, uniform_scale, one, zero, half, minus_two) = c
-    J, n = xs.shape
+     two_pi, uniform_scale, one, zero, half, minus_two, running_linear, running_tanh,
+     tanh_center, ai_fixed_cost, terminal_linear, terminal_tanh, human_fixed_cost,
+     human_action_cost, human_effort_cost, switch_rate_cost_half, interval_length, switch_fee,
+     qv_half) = c
+    n = x.shape[0]
     K = weights.shape[0]
     capacity = candidate_cdf.shape[0] - 1
     report = ages.shape[2]
@@ -108,6 +122,10 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
         reported_a = 0
         flips = 0
         qv = zero
+        running_sum = zero
+        human_steps = zero
+        ai_cost_sum = zero
+        variance_sum = zero
         for j in range(J):
             m = microstep[p] + j
             u_x = _uniform(step_table[m, 0], key, uniform_scale, half)
@@ -138,10 +156,12 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
             gamma = (big_l / (big_l + one)) * gamma1 + gamma0
             error_vol = (big_l / (big_l + error_vol_half)) * error_vol_gain + error_vol_base
             variance = sigma * sigma + gamma * gamma
-            xs[j, p] = xp
-            humans[j, p] = one if hp else zero
-            a_hats[j, p] = a_hat
-            variances[j, p] = variance
+            running_sum += running_linear * xp + running_tanh * np.tanh(xp - tanh_center)
+            if hp:
+                human_steps += one
+            else:
+                ai_cost_sum += ai_fixed_cost + a_hat * a_hat
+            variance_sum += variance
             y_x = alpha_drift + np.sqrt(variance) * w_x + xp * x_decay
             y_r = rp * r_decay + error_vol * w_r
             for k in range(K):
@@ -203,12 +223,52 @@ def _interval(c, weights, decay, rates, cells, x, r, rec, human, z, counts, micr
                 recp = tails[m + 1] + rp
         x[p], r[p], rec[p], human[p] = xp, rp, recp, hp
         z[p] = zp
+        human_dt = human_steps * dt
+        variance_dt = variance_sum * dt
+        ap, ep, nup = a[p], e[p], nu[p]
+        terminal = zero
+        if microstep[p] + J >= horizon:
+            terminal = terminal_linear * xp + terminal_tanh * np.tanh(xp - tanh_center)
+        components[p, 0] = running_sum * dt
+        components[p, 1] = terminal
+        components[p, 2] = -(human_fixed_cost + human_action_cost * ap * ap
+                             + human_effort_cost * ep * ep) * human_dt
+        components[p, 3] = -(ai_cost_sum * dt)
+        components[p, 4] = -switch_rate_cost_half * nup * nup * interval_length
+        components[p, 5] = -switch_fee * np.float32(flips)
+        components[p, 6] = -qv_half * variance_dt
+        components[p, 7] = -qv_half * qv
+        h_s = zero
+        h_a = zero
+        for k in range(K):
+            h_s += zp[0, k] * weights[k]
+            h_a += zp[1, k] * weights[k]
+        keep = keep_human if hp else ai_keep_effort
+        intensity[p, 0] = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
+        intensity[p, 1] = baseline_a + keep * (h_s * a_as + h_a * a_aa)
+        human_time[p] = human_dt
+        diffusion_qv[p] = variance_dt
         jump_qv[p] = qv
         switches[p] = np.float32(flips)
         invalid[p] = bad or lam_max > incident_bound
 
 
 _KERNEL = []
+_THREADS = [None]  # the kernel's threads; None: torch's intra-op threads
+
+
+def set_threads(threads: int | None) -> None:
+    """The threads of the compiled interval, process-wide (None: ``torch.get_num_threads()``,
+    the default). Its numbers do not depend on them: each path is walked by one thread."""
+    if threads is not None:
+        check_range("kernel_threads", threads, 1, integer=True)
+    _THREADS[0] = threads
+
+
+def threads() -> int:
+    """The threads the compiled interval uses now."""
+    wanted = _THREADS[0] if _THREADS[0] is not None else torch.get_num_threads()
+    return min(wanted, numba.config.NUMBA_NUM_THREADS) if numba is not None else wanted
 
 
 def _kernel():
@@ -235,7 +295,7 @@ def _array(value):
 class CompiledInterval:
     """The compiled twin of ``Simulator._interval_eager`` for one simulator (float32, CPU).
 
-    It uses as many threads as torch (``torch.get_num_threads()``).
+    It uses :func:`threads` threads (by default as many as torch).
     """
 
     def __init__(self, sim) -> None:
@@ -266,7 +326,14 @@ class CompiledInterval:
             "mark_width_a": p.action_mark_high - p.action_mark_low,
             "jump_rate_s": p.delta, "jump_rate_a": p.error_reversion,
             "two_pi": 2.0 * math.pi, "uniform_scale": 2.0**-24, "one": 1.0, "zero": 0.0,
-            "half": 0.5, "minus_two": -2.0,
+            "half": 0.5, "minus_two": -2.0, "running_linear": p.running_linear,
+            "running_tanh": p.running_tanh, "tanh_center": p.tanh_center,
+            "ai_fixed_cost": p.ai_fixed_cost, "terminal_linear": p.terminal_linear,
+            "terminal_tanh": p.terminal_tanh, "human_fixed_cost": p.human_fixed_cost_scaled,
+            "human_action_cost": p.human_action_cost, "human_effort_cost": p.human_effort_cost,
+            "switch_rate_cost_half": 0.5 * p.switch_rate_cost,
+            "interval_length": sim.steps_per_decision * p.microstep,
+            "switch_fee": p.switch_fee_scaled, "qv_half": 0.5 * p.qv_penalty,
         }
         self.constants = tuple(np.float32(values[name]) for name in CONSTANTS)
         self.tables = tuple(_array(t) for t in (
@@ -286,21 +353,26 @@ class CompiledInterval:
         human = state.regime == HUMAN
         z = state.z.contiguous().clone()
         counts = state.counts.clone()
-        xs, humans, a_hats, variances = (torch.empty(J, n, dtype=dtype) for _ in range(4))
-        jump_qv, switches = torch.empty(n, dtype=dtype), torch.empty(n, dtype=dtype)
+        human_time, diffusion_qv, jump_qv, switches = (
+            torch.empty(n, dtype=dtype) for _ in range(4)
+        )
+        components = torch.empty(n, len(REWARD_COMPONENTS), dtype=dtype)
+        intensity = torch.empty(n, 2, dtype=dtype)
         size = sim.max_reported_incidents
         ages = torch.zeros(n, 2, size, dtype=dtype)
         mask = torch.zeros(n, 2, size, dtype=torch.bool)
         invalid = torch.empty(n, dtype=torch.bool)
-        numba.set_num_threads(min(torch.get_num_threads(), numba.config.NUMBA_NUM_THREADS))
-        _kernel()(self.constants, *self.tables, *(_array(v) for v in (
+        numba.set_num_threads(threads())
+        _kernel()(self.constants, J, sim.steps_per_episode, *self.tables, *(_array(v) for v in (
             x, r, rec, human, z, counts, state.microstep, sim.noise.key_bits(state.key), a, e,
             nu,
         )), *self.draws, *(_array(v) for v in (
-            xs, humans, a_hats, variances, jump_qv, switches, ages, mask, invalid,
+            components, human_time, diffusion_qv, jump_qv, switches, intensity, ages, mask,
+            invalid,
         )))
         return IntervalSteps(
-            x=x, r=r, z=z, recommendation=rec, human=human.to(dtype), humans=humans,
-            a_hats=a_hats, variances=variances, xs=xs, counts=counts, jump_qv=jump_qv,
-            switches=switches, incident_ages=ages, incident_mask=mask, invalid=invalid,
+            x=x, r=r, z=z, recommendation=rec, human=human.to(dtype),
+            reward_components=components, human_time=human_time, diffusion_qv=diffusion_qv,
+            counts=counts, jump_qv=jump_qv, switches=switches, intensity=intensity,
+            incident_ages=ages, incident_mask=mask, invalid=invalid,
         )

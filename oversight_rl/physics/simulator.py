@@ -295,55 +295,30 @@ class Simulator:
         Returns:
             The state at the next decision epoch and what happened during the interval.
         """
-        p, J, dt = self.params, self.steps_per_decision, self.params.microstep
         a, e, nu = action[:, 0], action[:, 1], action[:, 2]
-        if self._compiled is not None:
-            steps = self._compiled(state, a, e, nu)
-        else:
-            steps = self._interval_eager(state, a, e, nu)
-        x, z, humans, a_hats = steps.x, steps.z, steps.humans, steps.a_hats
-        diffusion_qv = steps.variances.sum(0) * dt
-        microstep = state.microstep + J
-        regime = torch.where(steps.human > 0.5, HUMAN, AI)
-        human_time = humans.sum(0) * dt
-        switches = steps.switches
-        terminal = microstep >= self.steps_per_episode
-        eta_half = 0.5 * p.qv_penalty
-        components = torch.stack(
-            [
-                p.running_reward(steps.xs).sum(0) * dt,
-                torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
-                -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
-                  + p.human_effort_cost * e * e) * human_time,
-                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
-                -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
-                -p.switch_fee_scaled * switches,
-                -eta_half * diffusion_qv,
-                -eta_half * steps.jump_qv,
-            ],
-            dim=-1,
-        )
+        interval = self._compiled if self._compiled is not None else self._interval_eager
+        steps = interval(state, a, e, nu)
         new_state = SimState(
-            x=x,
+            x=steps.x,
             r=steps.r,
-            z=z,
+            z=steps.z,
             recommendation=steps.recommendation,
-            regime=regime,
+            regime=torch.where(steps.human > 0.5, HUMAN, AI),
             counts=steps.counts,
-            qv=state.qv + diffusion_qv + steps.jump_qv,
-            microstep=microstep,
+            qv=state.qv + steps.diffusion_qv + steps.jump_qv,
+            microstep=state.microstep + self.steps_per_decision,
             episode=state.episode,
             key=state.key,
             invalid=state.invalid | steps.invalid,
         )
         outcome = IntervalOutcome(
-            reward_components=components,
+            reward_components=steps.reward_components,
             incident_ages=steps.incident_ages,
             incident_mask=steps.incident_mask,
-            human_time=human_time,
-            human_effort=human_time * e,
-            switches=switches,
-            intensity=self.intensity(z, self.effective_effort(regime, e)),
+            human_time=steps.human_time,
+            human_effort=steps.human_time * e,
+            switches=steps.switches,
+            intensity=steps.intensity,
         )
         return new_state, outcome
 
@@ -368,11 +343,37 @@ class Simulator:
         )
         ages, mask, overflow = self._report(cand, hits, n)
         broke_bound = (steps.lam_max > p.incident_thinning_bound).any(0)
+        J, dt, x = self.steps_per_decision, p.microstep, steps.x
+        humans, a_hats = steps.humans, steps.a_hats
+        diffusion_qv = steps.variances.sum(0) * dt
+        human_time = humans.sum(0) * dt
+        switches = noise.flips.sum(0).to(self.dtype)
+        terminal = state.microstep + J >= self.steps_per_episode
+        eta_half = 0.5 * p.qv_penalty
+        components = torch.stack(
+            [
+                p.running_reward(steps.xs).sum(0) * dt,
+                torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
+                -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
+                  + p.human_effort_cost * e * e) * human_time,
+                -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
+                -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
+                -p.switch_fee_scaled * switches,
+                -eta_half * diffusion_qv,
+                -eta_half * jump_qv,
+            ],
+            dim=-1,
+        )
+        regime = torch.where(steps.human > 0.5, HUMAN, AI)
         return IntervalSteps(
-            **{f.name: getattr(steps, f.name) for f in fields(_MicrostepPaths)},
+            **{f.name: getattr(steps, f.name) for f in fields(_IntervalEnd)},
+            reward_components=components,
+            human_time=human_time,
+            diffusion_qv=diffusion_qv,
             counts=counts,
             jump_qv=jump_qv,
-            switches=noise.flips.sum(0).to(self.dtype),
+            switches=switches,
+            intensity=self.intensity(steps.z, self.effective_effort(regime, e)),
             incident_ages=ages,
             incident_mask=mask,
             invalid=noise.overflow | broke_bound | overflow,
@@ -537,37 +538,42 @@ class Simulator:
 
 
 @dataclass
-class _MicrostepPaths:
-    """The paths at the end of an interval's microsteps and their per-microstep record."""
+class _IntervalEnd:
+    """The paths at the end of an interval's microsteps."""
 
     x: torch.Tensor  # [n] at the interval end
     r: torch.Tensor
     z: torch.Tensor  # [n, 2, K] active filters
     recommendation: torch.Tensor  # a*(t, X) + R at the interval end
     human: torch.Tensor  # [n] 1.0 in Human mode at the interval end
-    humans: torch.Tensor  # [J, n] 1.0 in Human mode during each microstep
-    a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
-    variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
-    xs: torch.Tensor  # [J, n] X at the start of each microstep
 
 
 @dataclass
-class IntervalSteps(_MicrostepPaths):
-    """What the microsteps of one interval produce, before the reward is assembled (the
-    eager reference and the compiled interval both return it)."""
+class IntervalSteps(_IntervalEnd):
+    """What one interval produces (the eager reference and the compiled interval both return
+    it): the paths at the interval end, the reward components and the interval's integrals
+    (sums over the microsteps times ``dt``)."""
 
+    reward_components: torch.Tensor  # [n, 8] in the order of REWARD_COMPONENTS
+    human_time: torch.Tensor  # [n] int 1{I=0} dt
+    diffusion_qv: torch.Tensor  # [n] int (sigma^2 + gamma^2) dt
     counts: torch.Tensor  # [n, 2] incident counts at the interval end
     jump_qv: torch.Tensor  # [n] sum of the squared state marks of the interval
     switches: torch.Tensor  # [n] realised switches
+    intensity: torch.Tensor  # [n, 2] lambda at the interval end (with the committed effort)
     incident_ages: torch.Tensor  # [n, 2, S] ages at the interval end, 0 where masked
     incident_mask: torch.Tensor  # [n, 2, S]
     invalid: torch.Tensor  # [n] the interval broke the thinning bound or a capacity
 
 
 @dataclass
-class _MicrostepResult(_MicrostepPaths):
+class _MicrostepResult(_IntervalEnd):
     """What the eager microstep loop hands back to :meth:`Simulator._interval_eager`."""
 
+    humans: torch.Tensor  # [J, n] 1.0 in Human mode during each microstep
+    a_hats: torch.Tensor  # [J, n] clipped AI action of each microstep
+    variances: torch.Tensor  # [J, n] diffusion variance of X of each microstep
+    xs: torch.Tensor  # [J, n] X at the start of each microstep
     lam_max: torch.Tensor  # [2, n] largest intensity over the microsteps
     hits: torch.Tensor  # indices of the accepted candidates, in microstep order
 

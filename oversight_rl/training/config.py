@@ -124,6 +124,7 @@ class TrainSettings:
     checkpoint_interval: int
     log_interval: int
     threads: int | None
+    kernel_threads: int | None
     progress: bool
 
 
@@ -234,14 +235,16 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     for name in ("checkpoint_interval", "log_interval"):
         intervals[name] = cfg.get(name)
         check_range(name, intervals[name], 1, integer=True)
-    threads = cfg.get("threads")
-    if threads is not None:
-        check_range("threads", threads, 1, integer=True)
+    threads, kernel_threads = cfg.get("threads"), cfg.get("kernel_threads")
+    for name, value in (("threads", threads), ("kernel_threads", kernel_threads)):
+        if value is not None:
+            check_range(name, value, 1, integer=True)
     return TrainSettings(
         **groups,
         seed=seed,
         stop_after_transitions=stop,
         **intervals,
         threads=threads,
+        kernel_threads=kernel_threads,
         progress=bool(cfg.get("progress", True)),
     )

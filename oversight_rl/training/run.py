@@ -38,12 +38,13 @@ from oversight_rl.run_folder import (
     write_json,
     write_summary,
 )
+from oversight_rl.threads import use_threads
 from oversight_rl.training.build import build
 from oversight_rl.training.checkpoint import load_checkpoint, load_policy, resolve_checkpoint
 from oversight_rl.training.config import BENCHMARKS, TrainSettings, check_train_config
 from oversight_rl.training.loop import InterruptGuard, TrainResult
 
-RESUME_OVERRIDABLE = ("resume", "stop_after_transitions", "progress", "threads")
+RESUME_OVERRIDABLE = ("resume", "stop_after_transitions", "progress", "threads", "kernel_threads")
 log = logging.getLogger(__name__)
 
 
@@ -302,8 +303,7 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
             overrides, choices = job
         cfg, run_dir, checkpoint = _resume(cfg, overrides, choices)
     settings = check_train_config(cfg)
-    if settings.threads is not None:
-        torch.set_num_threads(settings.threads)
+    use_threads(settings.threads, settings.kernel_threads)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)

@@ -31,6 +31,8 @@ import torch
 from hydra import compose, initialize_config_module
 
 from oversight_rl.config import register_configs
+from oversight_rl.physics import compiled
+from oversight_rl.threads import use_threads
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
 
@@ -75,10 +77,8 @@ def main(argv: list[str] | None = None) -> dict:
     register_configs()
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         cfg = compose(config_name="train", overrides=["progress=false", *args.overrides])
-    threads = args.threads or cfg.get("threads")
-    if threads:
-        torch.set_num_threads(int(threads))
     settings = check_train_config(cfg)
+    use_threads(args.threads or settings.threads, settings.kernel_threads)
     algo = settings.algo
     rounds = args.rounds or (3 if algo.on_policy else 30)
     warmup = 1 if algo.on_policy else algo.warmup_steps + 1
@@ -123,6 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
             "rounds": n_rounds,
             "minibatch_size": algo.minibatch_size,
             "threads": torch.get_num_threads(),
+            "kernel_threads": compiled.threads(),
             "dev_evaluations": n_dev,
         },
         "per_round_s": per_round,
