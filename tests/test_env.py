@@ -171,7 +171,9 @@ def test_out_of_box_action_raises(make_env):
     env = make_env(batch_size=3)
     td = env.reset()
     for bad, name in (([0.5, 0.5, 4.5], "switching intensity"), ([-0.1, 0.5, 0.0], "action a"),
-                      ([0.5, float("nan"), 0.0], "effort")):
+                      ([0.5, float("nan"), 0.0], "effort"),
+                      ([0.5, 0.5, float("inf")], "switching intensity"),
+                      ([float("-inf"), 0.5, 0.0], "action a")):
         td["action"] = torch.tensor([bad, [0.5, 0.5, 0.0], [0.5, 0.5, 0.0]], dtype=env.dtype)
         with pytest.raises(ValueError, match=name):
             env.step(td)

@@ -21,10 +21,17 @@ ACTION_FIELDS = ("action a", "effort e", "switching intensity nu")
 TERMINAL = REWARD_COMPONENTS.index("terminal_benefit")
 
 
-def reward_without_terminal(components: torch.Tensor) -> torch.Tensor:
-    """The reward of ``[..., 8]`` components without the terminal payoff, ``[..., 1]``."""
-    keep = [j for j in range(len(REWARD_COMPONENTS)) if j != TERMINAL]
-    return components[..., keep].sum(-1, keepdim=True)
+_NOT_TERMINAL = tuple(j for j in range(len(REWARD_COMPONENTS)) if j != TERMINAL)
+
+
+def reward_without_terminal(
+    components: torch.Tensor, keep: torch.Tensor | None = None
+) -> torch.Tensor:
+    """The reward of ``[..., 8]`` components without the terminal payoff, ``[..., 1]``
+    (``keep``: the indices of the other components on the components' device, if at hand)."""
+    if keep is None:
+        keep = torch.tensor(_NOT_TERMINAL, device=components.device)
+    return components.index_select(-1, keep).sum(-1, keepdim=True)
 
 
 class TurbulentOversightEnv(EnvBase):
@@ -107,6 +114,9 @@ class TurbulentOversightEnv(EnvBase):
         self.path_ids = path_ids.long().to(self.device)
         self._state: SimState | None = None
         self._make_specs()
+        space = self.action_spec.space
+        self._action_box = (space.low.reshape(-1, 3)[0], space.high.reshape(-1, 3)[0])  # [3] each
+        self._not_terminal = torch.tensor(_NOT_TERMINAL, device=self.device)
         self._set_seed(seed)
 
     # ------------------------------------------------------------------ specs
@@ -230,7 +240,8 @@ class TurbulentOversightEnv(EnvBase):
             )
         action = action.detach().to(self.dtype)
         spec = self.action_spec
-        bad = ~torch.isfinite(action) | (action < spec.space.low) | (action > spec.space.high)
+        low, high = self._action_box
+        bad = ~((action >= low) & (action <= high))  # NaN compares False: flagged too
         if bool(bad.any()):
             column = int(bad.any(0).nonzero()[0])
             lo, hi = float(spec.space.low[..., column].min()), float(spec.space.high[..., column].max())
@@ -259,7 +270,7 @@ class TurbulentOversightEnv(EnvBase):
         else:
             ages, mask, intensity = outcome.incident_ages, outcome.incident_mask, outcome.intensity
             components = outcome.reward_components
-            running = reward_without_terminal(components)
+            running = reward_without_terminal(components, self._not_terminal)
             human_time = outcome.human_time[:, None]
             human_effort = outcome.human_effort[:, None]
             switches = outcome.switches[:, None]
