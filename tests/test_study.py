@@ -175,6 +175,8 @@ def _write_job(folder, name, seed, records=None, eval_seed=2024, valid=True, sum
     (folder / "train.log").write_text("")
     if records is None or not summary:
         return
+    wall = 1000.0 + 10 * seed + len(name)  # a made-up run time per job, read back below
+    (folder / "run_info.json").write_text(json.dumps({"wall_time_s": wall, "transitions": 64}))
     torch.save(records, folder / "final_records.pt")
     stats = {}
     for start, r in records.items():  # what the table must show: hand-made numbers
@@ -226,9 +228,22 @@ def test_aggregator_reproduces_hand_computed_statistics(synthetic, tmp_path):
     root, records = synthetic
     study = load_study(root)
     written = write_study(study, tmp_path / "out")
-    assert {"table.md", "table.csv", "contrasts.csv", "seeds.md", "seeds.csv", "figure"} <= set(
-        written)
+    assert {"table.md", "table.csv", "contrasts.csv", "runs.csv", "seeds.md", "seeds.csv",
+            "figure"} <= set(written)
     table = written["table.md"].read_text()
+
+    # run times: every job, its recorded wall time (none for the job that never finished)
+    times = {r["job"]: r for r in _rows(written["runs.csv"])}
+    assert set(times) == {j.name for j in study.jobs}
+    walls = []
+    for job in study.jobs:
+        row = times[job.name]
+        if job.name.startswith("7_human_cost"):
+            assert (row["status"], row["wall_s"]) == ("failed", "")
+            continue
+        walls.append(1000.0 + 10 * job.seed + len(job.configuration))
+        assert float(row["wall_s"]) == walls[-1] and row["transitions"] == "64"
+    assert f"Sum of the {len(walls)} recorded run times: {sum(walls):,.0f} s" in table
 
     # levels: each job's summary, row by row
     rows = _rows(written["table.csv"])
@@ -361,6 +376,9 @@ def test_a_multirun_of_two_configurations_gives_the_table(launcher, tmp_path):
     written = write_study(study, tmp_path / "study", figures=False)
     assert [j.configuration for j in study.ok_jobs()] == ["baseline", "excitation_1.5"]
     rows = _rows(written["table.csv"])
+    times = {r["job"]: r for r in _rows(written["runs.csv"])}
+    for job in ("0_baseline_seed0", "1_excitation_1.5_seed0"):  # the runs' own run_info.json
+        assert float(times[job]["wall_s"]) > 0 and int(times[job]["transitions"]) > 0
     assert {(r["configuration"], r["start"]) for r in rows if r["status"] == "ok"} == {
         (c, s) for c in ("baseline", "excitation_1.5") for s in ("ai_start", "human_start")}
     contrasts = [r for r in _rows(written["contrasts.csv"]) if r["status"] == "ok"]

@@ -28,6 +28,7 @@ in the tables and in :attr:`Study.problems`, never left out silently.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Sequence
@@ -132,6 +133,8 @@ class Job:
     summary: dict | None = None
     settings: dict = field(default_factory=dict)
     experiment: str | None = None
+    wall_s: float | None = None  # the run's wall time (run_info.json; its last attempt)
+    transitions: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -265,6 +268,11 @@ def read_job(folder: Path, root: Path) -> Job:
         where = f" (see {', '.join(log_files)})" if log_files else ""
         job.message = f"no summary.json: the job did not finish{where}"
         return job
+    info = folder / "run_info.json"
+    if info.is_file():
+        with info.open() as f:
+            run_info = json.load(f)
+        job.wall_s, job.transitions = run_info.get("wall_time_s"), run_info.get("transitions")
     try:
         job.summary = read_summary(folder, name)
     except ValueError as err:

@@ -1,7 +1,8 @@
 """Tables, CSV files and the figure of a sensitivity study (:mod:`oversight_rl.analysis.study`).
 
 :func:`write_study` writes ``table.md`` / ``table.csv`` (table 2 and the paired contrasts),
-``contrasts.csv``, ``seeds.md`` / ``seeds.csv`` (across training seeds) and
+``contrasts.csv``, ``runs.csv`` (each job's wall time, also a section of ``table.md``),
+``seeds.md`` / ``seeds.csv`` (across training seeds) and
 ``figures/sensitivity.png`` into a folder; failed, invalid or missing configurations keep their
 row, with their status.
 """
@@ -139,6 +140,24 @@ def seeds_table(rows: list[dict], digits: int = 3) -> tuple[str, list[dict]]:
     return "\n".join(parts), csv_rows
 
 
+def run_times_table(study: Study) -> tuple[str, list[dict]]:
+    """Each job's wall time and transitions (from its ``run_info.json``) and their sum."""
+    header = ["job", "configuration", "seed", "status", "transitions", "wall time (s)"]
+    md_rows, csv_rows = [], []
+    for job in study.jobs:
+        wall = "n/a" if job.wall_s is None else f"{job.wall_s:,.0f}"
+        transitions = "n/a" if job.transitions is None else f"{job.transitions:,}"
+        md_rows.append([job.name, job.configuration or "unknown", str(job.seed), job.status,
+                        transitions, wall])
+        csv_rows.append({"job": job.name, "configuration": job.configuration, "seed": job.seed,
+                         "status": job.status, "transitions": job.transitions,
+                         "wall_s": job.wall_s})
+    walls = [j.wall_s for j in study.jobs if j.wall_s is not None]
+    total = (f"Sum of the {len(walls)} recorded run times: {sum(walls):,.0f} s; mean "
+             f"{sum(walls) / len(walls):,.0f} s per run." if walls else "No run time recorded.")
+    return _md(header, md_rows) + "\n\n" + total, csv_rows
+
+
 def _write_csv(path: Path, rows: list[dict]) -> None:
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with path.open("w", newline="") as f:
@@ -268,11 +287,14 @@ def write_study(study: Study, out: Path | str, figures: bool = True) -> dict[str
         contrast_md if contrast_csv else "No contrast (no baseline, or no other configuration).",
         "",
     ]
+    times_md, times_csv = run_times_table(study)
+    lines += ["## Run times", "", times_md, ""]
     written = {"table.md": out / "table.md", "table.csv": out / "table.csv",
-               "contrasts.csv": out / "contrasts.csv"}
+               "contrasts.csv": out / "contrasts.csv", "runs.csv": out / "runs.csv"}
     written["table.md"].write_text("\n".join(lines))
     _write_csv(written["table.csv"], levels_csv)
     _write_csv(written["contrasts.csv"], contrast_csv)
+    _write_csv(written["runs.csv"], times_csv)
     rows = seed_rows(study)
     if rows:
         seeds_md, seeds_csv = seeds_table(rows)
