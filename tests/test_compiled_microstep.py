@@ -117,6 +117,7 @@ def test_the_kernel_threads_do_not_change_the_numbers(recommender):
     """Each path is walked by one thread: one or two kernel threads give the same numbers."""
     params = ModelParams()
     actions = _actions(96, 16, 4)
+    compiled._kernel()  # numba is loaded with the kernel
     runs = []
     try:
         for threads in (1, 2):

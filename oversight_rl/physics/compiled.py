@@ -18,7 +18,9 @@ A difference in the last bit can flip a thinning or switching decision only when
 falls within rounding of its threshold.
 
 numba is an optional dependency (``pip install -e '.[fast]'``); :func:`available` says whether
-it is installed. The kernel is compiled on first use and cached on disk by numba (``cache=True``).
+it is installed. It is imported only when the first compiled interval is built (importing it
+takes about 0.3 s, which eager runs do not pay); the kernel is compiled on first use and cached
+on disk by numba (``cache=True``).
 Unless ``NUMBA_THREADING_LAYER`` says otherwise, numba's ``workqueue`` threading layer is used:
 with the OpenMP layer, the workers spin after each parallel region and slow the torch operations
 that follow on a busy machine (measured on 2 cores: the running reward of 1,024 paths, 0.1 ms
@@ -27,6 +29,7 @@ per interval, took 6 ms).
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import math
 import os
@@ -38,10 +41,7 @@ from oversight_rl.checks import check_range
 from oversight_rl.physics.params import REWARD_COMPONENTS
 from oversight_rl.physics.regimes import HUMAN
 
-try:
-    import numba
-except ImportError:  # optional: the kernels are compiled only when numba is installed
-    numba = None
+numba = None  # the module, imported by _kernel() on first use
 
 CONSTANTS = (
     "baseline_s", "baseline_a", "a_ss", "a_sa", "a_as", "a_aa", "ai_keep_effort",
@@ -63,16 +63,10 @@ def available() -> bool:
 
 
 def numba_version() -> str | None:
-    """numba's version, or None when it is not installed."""
-    return numba.__version__ if numba is not None else None
+    """numba's version, or None when it is not installed (without importing it)."""
+    return importlib.metadata.version("numba") if available() else None
 
 
-def _njit(**options):
-    """``numba.njit(**options)`` when numba is installed; the plain function otherwise."""
-    return (lambda f: numba.njit(**options)(f)) if numba is not None else (lambda f: f)
-
-
-@_njit(inline="always")
 def _uniform(table_entry, key, scale, half):  # pragma: no cover (compiled)
     """``hash_to_uniform(fmix32(table_entry ^ key))`` on uint32 bit patterns held in int64."""
     h = (table_entry ^ key) & _MASK
@@ -84,7 +78,6 @@ def _uniform(table_entry, key, scale, half):  # pragma: no cover (compiled)
     return (np.float32((h >> 8) & 0xFFFFFF) + half) * scale
 
 
-@_njit(inline="always")
 def _poisson_count(cdf, u):  # pragma: no cover (compiled)
     """``torch.searchsorted(cdf, u)``: the number of CDF entries below ``u``."""
     count = 0
@@ -266,21 +259,30 @@ def set_threads(threads: int | None) -> None:
 
 
 def threads() -> int:
-    """The threads the compiled interval uses now."""
+    """The threads the compiled interval uses now (capped at numba's ``NUMBA_NUM_THREADS`` once
+    numba is loaded)."""
     wanted = _THREADS[0] if _THREADS[0] is not None else torch.get_num_threads()
     return min(wanted, numba.config.NUMBA_NUM_THREADS) if numba is not None else wanted
 
 
 def _kernel():
-    """The interval kernel, compiled (or loaded from numba's cache) on first use."""
+    """The interval kernel, compiled (or loaded from numba's cache) on first use: numba is
+    imported here, and the helpers the kernel calls are compiled to be inlined into it."""
+    global numba, _uniform, _poisson_count
     if not _KERNEL:
         if not available():
             raise ImportError(
                 "microstep='compiled' needs numba: pip install -e '.[fast]' "
                 "(or use microstep='eager')"
             )
+        import numba as numba_module
+
+        numba = numba_module
         if "NUMBA_THREADING_LAYER" not in os.environ:
             numba.config.THREADING_LAYER = "workqueue"
+        _uniform = numba.njit(inline="always")(getattr(_uniform, "py_func", _uniform))
+        _poisson_count = numba.njit(inline="always")(getattr(_poisson_count, "py_func",
+                                                             _poisson_count))
         _KERNEL.append(numba.njit(parallel=True, cache=True, fastmath=False)(_interval))
     return _KERNEL[0]
 
