@@ -26,8 +26,7 @@ threads: 1                      # torch intra-op threads (null: torch's default)
                                 # robust on a shared 2-core machine: with 2 threads, any other
                                 # busy process slows training 7-45x (OpenMP barriers).
 kernel_threads: null            # threads of the compiled microsteps (env.microstep=compiled;
-                                # null: as torch). On an idle 2-core machine: threads=1
-                                # kernel_threads=2 (README, benchmarks)
+                                # null: as torch; README, "Threads")
 
 hydra:
   job:

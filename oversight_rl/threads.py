@@ -3,10 +3,11 @@
 Every entry point takes ``threads`` (torch's intra-op threads; None leaves torch's default) and
 ``kernel_threads`` (the threads of the compiled microstep kernel, ``env.microstep=compiled``;
 None: as many as torch). Both are process-wide, like ``torch.set_num_threads``. The kernel
-spreads independent paths over its threads, so its numbers do not depend on them (tested); the
-small torch operations around it run faster on one thread (measured on 2 cores), hence
-``threads=1 kernel_threads=2`` on an otherwise idle 2-core machine, and the defaults
-(``threads=1``, kernel as torch) when two jobs share it.
+spreads independent paths over its threads, so its numbers do not depend on them (tested).
+Measured on an idle 2-core machine: the raw simulator is fastest with ``threads=1
+kernel_threads=2`` (torch's spinning OpenMP workers would take a core from the kernel), a whole
+evaluation with ``threads=2``; two jobs sharing the machine keep the defaults (``threads=1``,
+kernel as torch).
 """
 
 from __future__ import annotations
