@@ -76,7 +76,7 @@ def _machine() -> dict:
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "torch_interop_threads": torch.get_num_interop_threads(),
-        "kernel_threads": compiled.threads(),
+        "kernel_threads": compiled.threads() if compiled.loaded() else None,
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": torchrl.__version__,
@@ -347,6 +347,8 @@ def bench_sim(args: argparse.Namespace) -> dict:
     if args.repeats < 1 or args.warmup < 0 or args.profile_decisions < 1:
         raise SystemExit("--repeats and --profile-decisions must be >= 1, --warmup >= 0")
     use_threads(args.threads, args.kernel_threads)
+    if "compiled" in args.microstep:
+        compiled._kernel()  # numba loaded: the recorded kernel threads are those it uses
     machine = _machine()
     config = {
         "batches": args.batch, "dtype": args.dtype, "decisions": args.decisions,

@@ -142,7 +142,7 @@ def run_metadata(seed: int, **extra) -> dict:
             "numba": compiled.numba_version(),
         },
         "machine": {"platform": platform.platform(), "threads": torch.get_num_threads(),
-                    "kernel_threads": compiled.threads()},
+                    "kernel_threads": compiled.threads() if compiled.loaded() else None},
         **extra,
     }
 

@@ -58,6 +58,7 @@ from oversight_rl.run_folder import (
     write_json,
     write_summary,
 )
+from oversight_rl.threads import use_threads
 
 register_configs()
 log = logging.getLogger(__name__)
@@ -106,8 +107,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     if scfg.dev_seed == eval_settings.seed:
         raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed; allowed: any other "
                          "integer (checkpoint selection must not see the evaluation paths)")
-    if scfg.threads is not None:
-        torch.set_num_threads(scfg.threads)
+    use_threads(scfg.threads, scfg.kernel_threads)
     dtype = torch_dtype(scfg.dtype)
     params, recommender = env_spec.params, env_spec.recommender
     collocation = bench.collocation

@@ -1,8 +1,9 @@
 """The threads of a process: torch's intra-op threads and the compiled interval's.
 
-Every entry point takes ``threads`` (torch's intra-op threads; None leaves torch's default) and
-``kernel_threads`` (the threads of the compiled microstep kernel, ``env.microstep=compiled``;
-None: as many as torch). Both are process-wide, like ``torch.set_num_threads``. The kernel
+``train``, ``evaluate`` and ``bench`` take ``threads`` (torch's intra-op threads; None leaves
+torch's default) and ``kernel_threads`` (the threads of the compiled microstep kernel,
+``env.microstep=compiled``; None: as many as torch); ``solve`` takes ``solve.threads`` and
+``solve.kernel_threads``. Both are process-wide, like ``torch.set_num_threads``. The kernel
 spreads independent paths over its threads, so its numbers do not depend on them (tested).
 Measured on an idle 2-core machine: the raw simulator is fastest with ``threads=1
 kernel_threads=2`` (torch's spinning OpenMP workers would take a core from the kernel), a whole

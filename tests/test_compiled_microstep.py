@@ -135,5 +135,13 @@ def test_the_kernel_threads_do_not_change_the_numbers(recommender):
         assert torch.equal(o1.intensity, o2.intensity)
     with pytest.raises(ValueError, match=r"kernel_threads=0 is out of range; allowed: integers"):
         use_threads(1, 0)
+    too_many = compiled.numba.config.NUMBA_NUM_THREADS + 1
+    try:
+        use_threads(None, too_many)
+        with pytest.raises(ValueError, match=rf"kernel_threads={too_many} is out of range; "
+                                             r"allowed: integers in \[1, \d+\] \(numba"):
+            Simulator(params, recommender, microstep="compiled")
+    finally:
+        use_threads(None, None)
     with pytest.raises(ValueError, match=r"^threads=1.5 is out of range; allowed: integers"):
         use_threads(1.5, None)

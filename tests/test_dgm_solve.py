@@ -104,6 +104,7 @@ def test_evaluate_entry_point_picks_up_a_solved_benchmark(tmp_path):
     [("solve.dev_seed=2024", "dev_seed"), ("solve.audit_seed=0", "audit_seed"),
      ("benchmark.name=nobody", "benchmark.name"), ("eval.starts=[ai_start]", "none of the starts"),
      ("solve.updates=0", "updates"), ("solve.threads=0", "threads"),
+     ("solve.kernel_threads=0", r"solve.kernel_threads=0 is out of range"),
      ("benchmark.collocation.left_end_fraction=2", "left_end_fraction")],
 )
 def test_bad_config_fails_with_clear_message(tmp_path, override, message):

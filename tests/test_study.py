@@ -220,6 +220,7 @@ def synthetic(tmp_path):
     _write_job(root / f"{num + 1}_human_cost_0.75_seed10", "human_cost_0.75", 10)
     _write_job(root / f"{num + 2}_excitation_0.5_seed10", "excitation_0.5", 10,
                {s: _records(rng, n) for s in ("ai_start", "human_start")}, eval_seed=7)
+    (root / f"{num + 2}_excitation_0.5_seed10" / "run_info.json").write_text("{truncated")
     (root / ".submitit").mkdir()  # launcher logs are not jobs
     return root, records
 
@@ -238,8 +239,11 @@ def test_aggregator_reproduces_hand_computed_statistics(synthetic, tmp_path):
     walls = []
     for job in study.jobs:
         row = times[job.name]
-        if job.name.startswith("7_human_cost"):
+        if job.name.startswith("7_human_cost"):  # never finished: no run_info.json
             assert (row["status"], row["wall_s"]) == ("failed", "")
+            continue
+        if job.name.startswith("8_excitation_0.5"):  # an unreadable run_info.json is named
+            assert row["wall_s"] == "" and "run_info.json unreadable" in job.message
             continue
         walls.append(1000.0 + 10 * job.seed + len(job.configuration))
         assert float(row["wall_s"]) == walls[-1] and row["transitions"] == "64"

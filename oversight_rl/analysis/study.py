@@ -133,7 +133,7 @@ class Job:
     summary: dict | None = None
     settings: dict = field(default_factory=dict)
     experiment: str | None = None
-    wall_s: float | None = None  # the run's wall time (run_info.json; its last attempt)
+    wall_s: float | None = None  # wall time of the run's last attempt (run_info.json)
     transitions: int | None = None
 
     @property
@@ -262,17 +262,19 @@ def read_job(folder: Path, root: Path) -> Job:
             f"launched as sensitivity={job.choice} but its multipliers "
             f"{dict(zip(SYMBOLS, job.multipliers))} are those of {job.configuration}"
         )
+    info = folder / "run_info.json"
+    if info.is_file():
+        try:
+            run_info = json.loads(info.read_text())
+            job.wall_s, job.transitions = run_info.get("wall_time_s"), run_info.get("transitions")
+        except (json.JSONDecodeError, AttributeError) as err:
+            job.message = f"run_info.json unreadable ({err}); its run time is unknown"
     if not (folder / "summary.json").is_file():
         job.status = "failed"
         log_files = sorted(p.name for p in folder.glob("*.log"))
         where = f" (see {', '.join(log_files)})" if log_files else ""
         job.message = f"no summary.json: the job did not finish{where}"
         return job
-    info = folder / "run_info.json"
-    if info.is_file():
-        with info.open() as f:
-            run_info = json.load(f)
-        job.wall_s, job.transitions = run_info.get("wall_time_s"), run_info.get("transitions")
     try:
         job.summary = read_summary(folder, name)
     except ValueError as err:

@@ -141,8 +141,10 @@ def seeds_table(rows: list[dict], digits: int = 3) -> tuple[str, list[dict]]:
 
 
 def run_times_table(study: Study) -> tuple[str, list[dict]]:
-    """Each job's wall time and transitions (from its ``run_info.json``) and their sum."""
-    header = ["job", "configuration", "seed", "status", "transitions", "wall time (s)"]
+    """Each job's wall time (of its last attempt: a resumed run counts from its resumption)
+    and transitions, from its ``run_info.json``, and their sum."""
+    header = ["job", "configuration", "seed", "status", "transitions",
+              "wall time of the last attempt (s)"]
     md_rows, csv_rows = [], []
     for job in study.jobs:
         wall = "n/a" if job.wall_s is None else f"{job.wall_s:,.0f}"

@@ -49,7 +49,8 @@ class SolveConfig(TrainConfig):
     the reported value) and ``audit_seed`` from ``seed`` (the audit batch is held out).
     ``threads`` sets torch's intra-op threads (None: torch's default); one thread is the
     default because the solver's many small operations slow down by an order of magnitude
-    when two threads share two cores with other work.
+    when two threads share two cores with other work. ``kernel_threads``: the threads of the
+    compiled microsteps of its evaluations (``env.microstep=compiled``; None: as torch).
     """
 
     dev_paths: int = 512
@@ -59,6 +60,7 @@ class SolveConfig(TrainConfig):
     audit_quadrature: int = 5
     dtype: str = "float32"
     threads: int | None = 1
+    kernel_threads: int | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -67,8 +69,9 @@ class SolveConfig(TrainConfig):
         check_range("solve.audit_points", self.audit_points, 1, integer=True)
         check_range("solve.audit_quadrature", self.audit_quadrature, 1, integer=True)
         torch_dtype(self.dtype, "solve.dtype")
-        if self.threads is not None:
-            check_range("solve.threads", self.threads, 1, integer=True)
+        for name in ("threads", "kernel_threads"):
+            if getattr(self, name) is not None:
+                check_range(f"solve.{name}", getattr(self, name), 1, integer=True)
         if self.audit_seed == self.seed:
             raise ValueError(
                 f"solve.audit_seed={self.audit_seed} equals solve.seed; allowed: any other "

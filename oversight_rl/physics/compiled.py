@@ -11,8 +11,9 @@ relaxed switches, the counts, the jump quadratic variation, the incident report,
 reward components and the intensity at the interval end. Only the bookkeeping of the new state
 is left to torch, in the code that serves both.
 
-The two agree to rounding, with the same discrete events on fixed seeds (tested): the same
-operations in the same order in float32, but the compiled ``exp``, ``log``, ``sin``, ``cos``,
+The two agree to rounding, with the same discrete events on fixed seeds (tested): equivalent
+operations in float32 (the same order where it matters; e.g. the AI cost is summed over the AI
+microsteps rather than multiplied by ``1 - human``), but the compiled ``exp``, ``log``, ``sin``, ``cos``,
 ``sqrt``, ``pow`` and fused multiply-adds may round differently from torch's vectorised kernels.
 A difference in the last bit can flip a thinning or switching decision only when a uniform
 falls within rounding of its threshold.
@@ -258,11 +259,26 @@ def set_threads(threads: int | None) -> None:
     _THREADS[0] = threads
 
 
+def loaded() -> bool:
+    """Whether a compiled interval was built in this process (numba imported, kernel loaded)."""
+    return bool(_KERNEL)
+
+
 def threads() -> int:
-    """The threads the compiled interval uses now (capped at numba's ``NUMBA_NUM_THREADS`` once
-    numba is loaded)."""
-    wanted = _THREADS[0] if _THREADS[0] is not None else torch.get_num_threads()
-    return min(wanted, numba.config.NUMBA_NUM_THREADS) if numba is not None else wanted
+    """The threads the compiled interval uses now: ``kernel_threads``, or torch's threads capped
+    at numba's ``NUMBA_NUM_THREADS`` (known once numba is loaded).
+
+    Raises:
+        ValueError: if ``kernel_threads`` asks for more than ``NUMBA_NUM_THREADS``.
+    """
+    wanted = _THREADS[0]
+    if numba is None:
+        return wanted if wanted is not None else torch.get_num_threads()
+    cap = numba.config.NUMBA_NUM_THREADS
+    if wanted is not None and wanted > cap:
+        raise ValueError(f"kernel_threads={wanted} is out of range; allowed: integers in "
+                         f"[1, {cap}] (numba's NUMBA_NUM_THREADS)")
+    return wanted if wanted is not None else min(torch.get_num_threads(), cap)
 
 
 def _kernel():
@@ -307,6 +323,7 @@ class CompiledInterval:
                 f"{sim.device}; use microstep='eager' there"
             )
         _kernel()  # fail now, not at the first step, when numba is missing
+        threads()  # and when kernel_threads asks for more threads than numba has
         self.sim = sim
         p, lookup = sim.params, sim.lookup
         values = {
