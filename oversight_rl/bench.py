@@ -359,8 +359,8 @@ def bench_sim(args: argparse.Namespace) -> dict:
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
     print(f"torch {machine['torch']} threads {machine['torch_threads']} (interop "
-          f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}), torchrl {machine['torchrl']}, "
-          f"python {machine['python']}")
+          f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}), "
+          f"torchrl {machine['torchrl']}, python {machine['python']}")
     print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
           f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
           f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}")
