@@ -6,8 +6,8 @@ defaults:
   - _self_
 
 checkpoint: null  # a training run folder or checkpoint file; replaces policy when set
-threads: 1        # torch intra-op threads (null: torch's default); one is faster for the
-                  # simulator's small tensors (measured: 6.6 vs 14.7 ms per 4,096-path decision)
+threads: 1        # torch intra-op threads: an integer, auto (every usable core) or null
+                  # (torch's default); README, "Threads"
 kernel_threads: null  # threads of the compiled microsteps (env.microstep=compiled; null: as torch)
 
 hydra:

@@ -22,9 +22,10 @@ checkpoint_interval: 786432     # transitions between resumable checkpoints (che
                                 # also written at the end, at a stop and at a Ctrl-C)
 log_interval: 32768             # transitions between logged training metrics (their averages)
 progress: true
-threads: 1                      # torch intra-op threads (null: torch's default). One thread is
-                                # robust on a shared 2-core machine: with 2 threads, any other
-                                # busy process slows training 7-45x (OpenMP barriers).
+threads: 1                      # torch intra-op threads: an integer, auto (every usable core)
+                                # or null (torch's default). The committed reports used 1; the
+                                # thread count changes the last bits of the updates, so a run
+                                # reproduces at the same count only (README, "Threads").
 kernel_threads: null            # threads of the compiled microsteps (env.microstep=compiled;
                                 # null: as torch; README, "Threads")
 

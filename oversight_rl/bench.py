@@ -2,8 +2,9 @@
 
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--microstep eager compiled] [--decisions 160] [--repeats 3] [--warmup 10]
-        [--profile-decisions 20] [--seed 2024] [--threads N] [--kernel-threads N] [--json PATH]
-    python -m oversight_rl.bench train [--rounds 3] [--threads N] [--dev] [--json PATH]
+        [--profile-decisions 20] [--seed 2024] [--threads N|auto] [--kernel-threads N|auto]
+        [--json PATH]
+    python -m oversight_rl.bench train [--rounds 3] [--threads N|auto] [--dev] [--json PATH]
         [Hydra overrides, e.g. algo=ppo]
 
 ``train`` is :mod:`oversight_rl.training.timing`: the per-round split (simulation, policy,
@@ -53,7 +54,7 @@ from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI
 from oversight_rl.physics.simulator import MICROSTEPS
-from oversight_rl.threads import use_threads
+from oversight_rl.threads import threads_argument, use_threads
 
 LAYERS = {
     "a": "(a) Simulator.advance",
@@ -77,6 +78,7 @@ def _machine() -> dict:
         "torch_threads": torch.get_num_threads(),
         "torch_interop_threads": torch.get_num_interop_threads(),
         "kernel_threads": compiled.threads() if compiled.loaded() else None,
+        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": torchrl.__version__,
@@ -359,8 +361,9 @@ def bench_sim(args: argparse.Namespace) -> dict:
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
     print(f"torch {machine['torch']} threads {machine['torch_threads']} (interop "
-          f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}), "
-          f"torchrl {machine['torchrl']}, python {machine['python']}")
+          f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}; "
+          f"OMP_WAIT_POLICY {machine['omp_wait_policy']}), torchrl {machine['torchrl']}, "
+          f"python {machine['python']}")
     print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
           f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
           f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}")
@@ -426,8 +429,9 @@ def main(argv: list[str] | None = None) -> None:
     sim.add_argument("--profile-decisions", type=int, default=20,
                      help="decisions of the 'where the time goes' section")
     sim.add_argument("--seed", type=int, default=2024)
-    sim.add_argument("--threads", type=int, help="torch.set_num_threads (default: torch's)")
-    sim.add_argument("--kernel-threads", type=int,
+    sim.add_argument("--threads", type=threads_argument,
+                     help="torch's intra-op threads, or auto (default: torch's)")
+    sim.add_argument("--kernel-threads", type=threads_argument,
                      help="threads of the compiled microsteps (default: as torch)")
     sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     sim.set_defaults(func=bench_sim)

@@ -6,6 +6,7 @@ import functools
 import json
 import logging
 import math
+import os
 import platform
 import subprocess
 import sys
@@ -142,7 +143,8 @@ def run_metadata(seed: int, **extra) -> dict:
             "numba": compiled.numba_version(),
         },
         "machine": {"platform": platform.platform(), "threads": torch.get_num_threads(),
-                    "kernel_threads": compiled.threads() if compiled.loaded() else None},
+                    "kernel_threads": compiled.threads() if compiled.loaded() else None,
+                    "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
         **extra,
     }
 

@@ -4,6 +4,7 @@ settings that would otherwise be changed behind the user's back fail loudly."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -17,6 +18,7 @@ from oversight_rl.physics.params import ModelParams
 from oversight_rl.run_folder import InvalidRunError, read_summary
 from oversight_rl.sealed import CheckpointError, load_sealed, save_sealed
 from oversight_rl.solve import solve
+from oversight_rl.threads import usable_cores
 from oversight_rl.train import train
 
 register_configs()
@@ -102,6 +104,7 @@ def test_a_sealed_file_round_trips_and_refuses_corruption(tmp_path):
         (["collector.total_transitions=1000"],
          r"collector.total_transitions=1000 is not a whole number of update rounds .* \(e.g. 2048 or 4096\)"),
         (["threads=0"], r"threads=0 is out of range"),
+        (["threads=two"], r"threads='two' is invalid; allowed: an integer >= 1, 'auto'"),
         (["eval.seed=-1"], r"eval.seed=-1 is out of range"),
         (["eval.max_invalid_fraction=2"], r"eval.max_invalid_fraction=2.0 is out of range"),
     ],
@@ -112,10 +115,21 @@ def test_training_settings_are_never_silently_changed(tmp_path, overrides, messa
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("overrides", [["threads=0"], ["eval.seed=-1"]])
+@pytest.mark.parametrize("overrides", [["threads=0"], ["threads=two"], ["eval.seed=-1"]])
 def test_evaluation_settings_are_never_silently_changed(tmp_path, overrides):
-    with pytest.raises(ValueError, match=overrides[0].replace("=", "=")):
+    with pytest.raises(ValueError, match=overrides[0].split("=")[0]):
         evaluate(_compose("evaluate", [*FEW, *overrides]), tmp_path / "run")
+
+
+def test_threads_auto_uses_every_usable_core_and_the_run_records_it(tmp_path):
+    cmd = [sys.executable, "-m", "oversight_rl.evaluate", *FEW, "threads=auto",
+           f"hydra.run.dir={tmp_path}"]
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False, env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    machine = json.loads((tmp_path / "run_info.json").read_text())["machine"]
+    assert machine["threads"] == usable_cores()
+    assert machine["omp_wait_policy"] == "PASSIVE"
 
 
 @pytest.mark.parametrize("name", ["train", "evaluate", "solve"])

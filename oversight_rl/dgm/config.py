@@ -7,11 +7,13 @@ only changes to these defaults.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 from oversight_rl.checks import check_range
 from oversight_rl.dgm.collocation import CollocationConfig
 from oversight_rl.dgm.train import TrainConfig
 from oversight_rl.envs.factory import torch_dtype
+from oversight_rl.threads import resolve_threads
 
 BENCHMARKS = ("pure_human", "oracle")
 LABELS = {"pure_human": "Pure Human", "oracle": "Oracle"}  # names in tables and figures
@@ -47,10 +49,11 @@ class SolveConfig(TrainConfig):
 
     ``dev_seed`` must differ from ``eval.seed`` (selection on the evaluation paths would bias
     the reported value) and ``audit_seed`` from ``seed`` (the audit batch is held out).
-    ``threads`` sets torch's intra-op threads (None: torch's default); one thread is the
-    default because the solver's many small operations slow down by an order of magnitude
-    when two threads share two cores with other work. ``kernel_threads``: the threads of the
-    compiled microsteps of its evaluations (``env.microstep=compiled``; None: as torch).
+    ``threads`` sets torch's intra-op threads (``auto``: every usable core; None: torch's
+    default); the committed solves used the default, one (with spinning OpenMP workers, two
+    threads beside other work slowed the solver's many small operations by an order of
+    magnitude). ``kernel_threads``: the threads of the compiled microsteps of its evaluations
+    (``env.microstep=compiled``; None: as torch).
     """
 
     dev_paths: int = 512
@@ -59,8 +62,8 @@ class SolveConfig(TrainConfig):
     audit_seed: int = 99
     audit_quadrature: int = 5
     dtype: str = "float32"
-    threads: int | None = 1
-    kernel_threads: int | None = None
+    threads: Any = 1  # an integer, "auto" or None (oversight_rl.threads)
+    kernel_threads: Any = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -70,8 +73,7 @@ class SolveConfig(TrainConfig):
         check_range("solve.audit_quadrature", self.audit_quadrature, 1, integer=True)
         torch_dtype(self.dtype, "solve.dtype")
         for name in ("threads", "kernel_threads"):
-            if getattr(self, name) is not None:
-                check_range(f"solve.{name}", getattr(self, name), 1, integer=True)
+            resolve_threads(getattr(self, name), f"solve.{name}")
         if self.audit_seed == self.seed:
             raise ValueError(
                 f"solve.audit_seed={self.audit_seed} equals solve.seed; allowed: any other "

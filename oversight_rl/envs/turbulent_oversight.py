@@ -302,7 +302,9 @@ class TurbulentOversightEnv(EnvBase):
         }
         if reward is not None:
             source["reward"] = reward
-        return TensorDict(source, batch_size=n, device=self.device)
+        # every entry is built above on the env's device with its spec's shape (tested against
+        # the specs), so tensordict's per-entry checks are skipped: they cost 0.2 ms a step
+        return TensorDict._new_unsafe(source, batch_size=n, device=self.device)
 
     @property
     def state(self) -> SimState:

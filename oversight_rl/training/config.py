@@ -25,6 +25,7 @@ from oversight_rl.models.actor_critic import ModelConfig, check_model_controls
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.run_folder import read_summary
+from oversight_rl.threads import resolve_threads
 from oversight_rl.training.loggers import LoggerConfig
 
 
@@ -235,10 +236,8 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     for name in ("checkpoint_interval", "log_interval"):
         intervals[name] = cfg.get(name)
         check_range(name, intervals[name], 1, integer=True)
-    threads, kernel_threads = cfg.get("threads"), cfg.get("kernel_threads")
-    for name, value in (("threads", threads), ("kernel_threads", kernel_threads)):
-        if value is not None:
-            check_range(name, value, 1, integer=True)
+    threads = resolve_threads(cfg.get("threads"))
+    kernel_threads = resolve_threads(cfg.get("kernel_threads"), "kernel_threads")
     return TrainSettings(
         **groups,
         seed=seed,

@@ -1,6 +1,6 @@
 """Wall-clock of training at the configured settings, and its extrapolation to the full budget.
 
-    python -m oversight_rl.training.timing [--rounds N] [--threads N] [--dev] [overrides...]
+    python -m oversight_rl.training.timing [--rounds N] [--threads N|auto] [--dev] [overrides...]
 
 (also ``python -m oversight_rl.bench train``; ``--threads`` defaults to the config's ``threads``.)
 
@@ -32,7 +32,7 @@ from hydra import compose, initialize_config_module
 
 from oversight_rl.config import register_configs
 from oversight_rl.physics import compiled
-from oversight_rl.threads import use_threads
+from oversight_rl.threads import threads_argument, use_threads
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
 
@@ -69,7 +69,7 @@ def _median_seconds(fn, repeats: int = 20) -> float:
 def main(argv: list[str] | None = None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=None)
-    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--threads", type=threads_argument, default=None)
     parser.add_argument("--dev", action="store_true", help="also time one development evaluation")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("overrides", nargs="*")
