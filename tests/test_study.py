@@ -230,7 +230,8 @@ def test_aggregator_reproduces_hand_computed_statistics(synthetic, tmp_path):
     study = load_study(root)
     written = write_study(study, tmp_path / "out")
     assert {"table.md", "table.csv", "contrasts.csv", "runs.csv", "seeds.md", "seeds.csv",
-            "figure"} <= set(written)
+            "figure", "seeds figure"} <= set(written)
+    assert written["seeds figure"].stat().st_size > 10_000  # a PNG with its panels
     table = written["table.md"].read_text()
 
     # run times: every job, its recorded wall time (none for the job that never finished)

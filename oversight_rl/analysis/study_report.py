@@ -2,8 +2,8 @@
 
 :func:`write_study` writes ``table.md`` / ``table.csv`` (table 2 and the paired contrasts),
 ``contrasts.csv``, ``runs.csv`` (each job's wall time, also a section of ``table.md``),
-``seeds.md`` / ``seeds.csv`` (across training seeds) and
-``figures/sensitivity.png`` into a folder; failed, invalid or missing configurations keep their
+``seeds.md`` / ``seeds.csv`` (across training seeds), ``figures/sensitivity.png`` and, with
+several training seeds, ``figures/seeds.png`` into a folder; failed, invalid or missing configurations keep their
 row, with their status.
 """
 
@@ -247,6 +247,50 @@ def plot_study(study: Study, contrast_rows: list[dict], path: Path) -> Path:
     return path
 
 
+def plot_seeds(rows: list[dict], path: Path) -> Path:
+    """Across training seeds: one panel per start and :data:`SEED_MEASURES` measure, a row per
+    configuration; each seed's evaluation interval (error bar), the between-seed mean (line)
+    and its 90% t-interval (band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    configurations = list(dict.fromkeys(r["configuration"] for r in rows))
+    columns = list(dict.fromkeys((r["start"], r["measure"], r["title"]) for r in rows))
+    fig, axes = plt.subplots(len(configurations), len(columns), squeeze=False,
+                             figsize=(4.2 * len(columns), 3.4 * len(configurations)))
+    for i, configuration in enumerate(configurations):
+        for j, (start, measure, title) in enumerate(columns):
+            ax = axes[i][j]
+            found = [r for r in rows if r["configuration"] == configuration
+                     and r["start"] == start and r["measure"] == measure]
+            if not found:
+                ax.set_axis_off()
+                continue
+            evaluations, b = found[0]["evaluations"], found[0]["between"]
+            seeds = sorted(evaluations)
+            for k, seed in enumerate(seeds):
+                e = evaluations[seed]
+                ax.errorbar([k], [e["mean"]], yerr=[[e["mean"] - e["ci_low"]],
+                                                    [e["ci_high"] - e["mean"]]],
+                            fmt="o", capsize=3, ms=4, color="C0")
+            ax.axhspan(b["ci_low"], b["ci_high"], color="C1", alpha=0.2,
+                       label="between-seed 90% t-interval")
+            ax.axhline(b["mean"], color="C1", label=f"between-seed mean (sd {b['sd']:.3g})")
+            ax.set_xticks(range(len(seeds)), [f"seed {s}" for s in seeds], fontsize=8)
+            ax.set_title(f"{configuration}: {title}, {START_LABELS[start]}", fontsize=10)
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7)
+    fig.suptitle("Across training seeds (error bars: each run's 90% evaluation interval)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_study(study: Study, out: Path | str, figures: bool = True) -> dict[str, Path]:
     """Write the tables (and the figure) of ``study`` into ``out``; returns what was written.
 
@@ -311,4 +355,6 @@ def write_study(study: Study, out: Path | str, figures: bool = True) -> dict[str
         _write_csv(written["seeds.csv"], seeds_csv)
     if figures and ok:
         written["figure"] = plot_study(study, contrast_rows, out / "figures" / "sensitivity.png")
+        if rows:
+            written["seeds figure"] = plot_seeds(rows, out / "figures" / "seeds.png")
     return written
