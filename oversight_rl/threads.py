@@ -12,9 +12,10 @@ are process-wide, like ``torch.set_num_threads``.
   ``threads`` only (``run_info.json`` records the count used).
 * Importing ``oversight_rl`` before torch makes OpenMP's idle threads sleep
   (``OMP_WAIT_POLICY=PASSIVE``, unless the variable is set). With torch's default (spinning)
-  workers, two 2-thread trainings on the 2-core machine ran 2.7x slower per rollout than alone
-  with 2 threads; with sleeping workers they ran as fast as two 1-thread trainings
-  (``outputs/reports/speed/``), so ``threads=auto`` is safe beside other work.
+  workers, two 2-thread trainings on the 2-core machine ran 26x slower per rollout than alone;
+  with sleeping workers they ran as fast as two 1-thread trainings, and one alone 1.27x faster
+  than with 1 thread (``outputs/reports/speed/``): ``threads=auto`` is safe beside other work.
+  Evaluation's many small operations are not faster with sleeping threads; keep 1 there.
 """
 
 from __future__ import annotations
