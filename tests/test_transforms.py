@@ -9,7 +9,7 @@ from tensordict import TensorDict
 from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation, filter_update
 from oversight_rl.physics.params import ModelParams
 
 RATES = torch.tensor(ModelParams().filter_rates)
@@ -136,3 +136,22 @@ def test_initial_regime_reaches_the_base_env_through_transforms(make_env):
     td["initial_regime"] = torch.tensor([0, 1, 0, 1])[:, None]
     out = env.reset(td)
     assert out["regime"].squeeze(-1).tolist() == [0, 1, 0, 1]
+
+
+@pytest.mark.parametrize("n", [1024, 4096])
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_the_shared_decay_row_of_paths_in_lockstep_is_the_per_path_exp_bit_for_bit(n, dtype):
+    """Paths in lockstep share one decay row: exactly the numbers of one exp per path (at the
+    committed runs' batch sizes), and a batch whose paths elapsed different times keeps one
+    exp per path."""
+    rates = RATES.to(dtype)
+    filters = torch.rand(n, 2, len(rates), dtype=dtype, generator=torch.Generator().manual_seed(0))
+    no_incident = torch.zeros(n, 2, 8, dtype=torch.bool)
+    ages = torch.zeros(n, 2, 8, dtype=dtype)
+    for interval in (0.05, 0.1, 1 / 3):
+        elapsed = torch.full((n, 1), interval, dtype=dtype)
+        mixed = elapsed.clone()
+        mixed[7] = 2 * interval
+        for e in (elapsed, mixed):
+            per_path = filters * torch.exp(-e[..., None] * rates)
+            assert torch.equal(filter_update(filters, e, ages, no_incident, rates), per_path)

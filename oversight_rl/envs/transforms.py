@@ -20,6 +20,24 @@ from torchrl.envs.transforms.utils import _get_reset
 from oversight_rl.physics.params import ModelParams
 
 
+_LOCKSTEP_ROWS = 32  # rows of the shared decay block (a multiple of every SIMD loop's width)
+
+
+def _decay(elapsed: torch.Tensor, rates: torch.Tensor) -> torch.Tensor:
+    """``exp(-elapsed * rates)``, ``[..., 1, K]``.
+
+    Paths in lockstep (one elapsed time for all, as the env steps them) share one row. It is
+    computed on a block of identical rows whose length is a multiple of the SIMD loop width, so
+    torch's vectorised ``exp`` makes it, as on the full tensor: the same numbers bit for bit
+    (tested at the batch sizes of the committed runs), without one ``exp`` per path.
+    """
+    first = elapsed.reshape(-1)[:1]
+    if elapsed.numel() > _LOCKSTEP_ROWS and bool((elapsed == first).all()):
+        block = torch.exp(-first.expand(_LOCKSTEP_ROWS)[:, None] * rates)
+        return block[0].expand(*elapsed.shape[:-1], 1, rates.numel())
+    return torch.exp(-elapsed[..., None] * rates)
+
+
 def filter_update(
     filters: torch.Tensor,
     elapsed: torch.Tensor,
@@ -36,7 +54,7 @@ def filter_update(
         mask: ``[..., C, S]`` which age slots hold an incident.
         rates: ``[K]`` filter rates.
     """
-    out = filters * torch.exp(-elapsed[..., None] * rates)
+    out = filters * _decay(elapsed, rates)
     flat_mask = mask.reshape(-1, *mask.shape[-2:])
     rows = flat_mask.flatten(1).any(1).nonzero().squeeze(1)  # most paths saw no incident
     if rows.numel():
