@@ -77,7 +77,7 @@ def _machine() -> dict:
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "torch_interop_threads": torch.get_num_interop_threads(),
-        "kernel_threads": compiled.threads() if compiled.loaded() else None,
+        "kernel_threads": compiled.threads_if_loaded(),
         "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
         "python": platform.python_version(),
         "torch": torch.__version__,

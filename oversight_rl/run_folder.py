@@ -143,7 +143,7 @@ def run_metadata(seed: int, **extra) -> dict:
             "numba": compiled.numba_version(),
         },
         "machine": {"platform": platform.platform(), "threads": torch.get_num_threads(),
-                    "kernel_threads": compiled.threads() if compiled.loaded() else None,
+                    "kernel_threads": compiled.threads_if_loaded(),
                     "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
         **extra,
     }

@@ -169,14 +169,33 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
             writer.writerow({k: _csv_num(v) if isinstance(v, float) else v for k, v in r.items()})
 
 
-def plot_study(study: Study, contrast_rows: list[dict], path: Path) -> Path:
-    """One panel per measure (and the paired objective contrast), configurations on the x axis,
-    AI and Human starts side by side, 90% error bars; a failed or missing configuration keeps
-    its place on the axis with its status in the tick label."""
+def _pyplot():
+    """matplotlib's pyplot on the file-only Agg backend (no display needed)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save_figure(fig, path: Path) -> Path:
+    """Lay out, write (creating the folder) and close ``fig``; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_study(study: Study, contrast_rows: list[dict], path: Path) -> Path:
+    """One panel per measure (and the paired objective contrast), configurations on the x axis,
+    AI and Human starts side by side, 90% error bars; a failed or missing configuration keeps
+    its place on the axis with its status in the tick label."""
+    plt = _pyplot()
     import numpy as np
 
     configurations = study.configurations
@@ -239,22 +258,14 @@ def plot_study(study: Study, contrast_rows: list[dict], path: Path) -> Path:
         f"Sensitivity study (90% intervals; training seed(s) {', '.join(map(str, seeds))}): "
         f"{study.root.name}"
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def plot_seeds(rows: list[dict], path: Path) -> Path:
     """Across training seeds: one panel per start and :data:`SEED_MEASURES` measure, a row per
     configuration; each seed's evaluation interval (error bar), the between-seed mean (line)
     and its 90% t-interval (band)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot()
 
     configurations = list(dict.fromkeys(r["configuration"] for r in rows))
     columns = list(dict.fromkeys((r["start"], r["measure"], r["title"]) for r in rows))
@@ -283,12 +294,7 @@ def plot_seeds(rows: list[dict], path: Path) -> Path:
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
     fig.suptitle("Across training seeds (error bars: each run's 90% evaluation interval)")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def write_study(study: Study, out: Path | str, figures: bool = True) -> dict[str, Path]:

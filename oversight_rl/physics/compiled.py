@@ -13,8 +13,9 @@ is left to torch, in the code that serves both.
 
 The two agree to rounding, with the same discrete events on fixed seeds (tested): equivalent
 operations in float32 (the same order where it matters; e.g. the AI cost is summed over the AI
-microsteps rather than multiplied by ``1 - human``), but the compiled ``exp``, ``log``, ``sin``, ``cos``,
-``sqrt``, ``pow`` and fused multiply-adds may round differently from torch's vectorised kernels.
+microsteps rather than multiplied by ``1 - human``), but the compiled ``exp``, ``log``,
+``sin``, ``cos``, ``sqrt``, ``pow`` and fused multiply-adds may round differently from torch's
+vectorised kernels.
 A difference in the last bit can flip a thinning or switching decision only when a uniform
 falls within rounding of its threshold.
 
@@ -262,6 +263,12 @@ def set_threads(threads: int | None) -> None:
 def loaded() -> bool:
     """Whether a compiled interval was built in this process (numba imported, kernel loaded)."""
     return bool(_KERNEL)
+
+
+def threads_if_loaded() -> int | None:
+    """:func:`threads` once a compiled interval was built in this process, else None (what a
+    run records: no kernel ran)."""
+    return threads() if loaded() else None
 
 
 def threads() -> int:

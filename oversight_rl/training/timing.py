@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> dict:
             "rounds": n_rounds,
             "minibatch_size": algo.minibatch_size,
             "threads": torch.get_num_threads(),
-            "kernel_threads": compiled.threads() if compiled.loaded() else None,
+            "kernel_threads": compiled.threads_if_loaded(),
             "dev_evaluations": n_dev,
         },
         "per_round_s": per_round,
