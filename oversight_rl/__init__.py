@@ -9,7 +9,8 @@ if "torch" not in _sys.modules:
     # A value the user set wins.
     _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-from oversight_rl.physics.params import ModelParams  # noqa: E402 - after the OpenMP setting
+# imported after the OpenMP setting above (torch reads it once, when it is first imported)
+from oversight_rl.physics.params import ModelParams
 
 __all__ = ["ModelParams"]
 __version__ = "0.1.0"

@@ -14,7 +14,7 @@ updates) and the extrapolation to the configured budget.
 path-microsteps per second (paths x microsteps per decision x decisions):
 
     (a) ``Simulator.advance`` in a loop on plain tensors,
-    (b) the raw ``TurbulentOversightEnv`` (``env.step`` + ``step_mdp``, fixed action tensor),
+    (b) the raw ``TurbulentOversightEnv`` (``env.step`` + ``env.step_mdp``, fixed action tensor),
     (c) the transformed env of ``envs.make_env`` (filter bank + policy observation) with
         the ``PureAIPolicy`` call,
     (d) ``Evaluator(...).run(PureAIPolicy())`` end to end (construction included; always a full
@@ -42,7 +42,6 @@ import time
 from collections import defaultdict
 
 import torch
-from torchrl.envs.utils import step_mdp
 
 from oversight_rl.analysis.baselines import PureAIPolicy
 from oversight_rl.analysis.evaluator import Evaluator
@@ -150,11 +149,11 @@ class _Setup:
                 t0 = time.perf_counter()
                 for _ in range(decisions):
                     td.set("action", self.action)
-                    td = step_mdp(env.step(td))
+                    td = env.step_mdp(env.step(td))
             else:
                 t0 = time.perf_counter()
                 for _ in range(decisions):
-                    td = step_mdp(env.step(self.policy(td)))
+                    td = env.step_mdp(env.step(self.policy(td)))
             return time.perf_counter() - t0
 
     def warm_up(self, layer: str, decisions: int) -> None:
@@ -267,7 +266,7 @@ def env_overhead(setup: _Setup, decisions: int) -> dict:
                 t1 = time.perf_counter()
                 td = env.step(td)
                 t2 = time.perf_counter()
-                td = step_mdp(td)
+                td = env.step_mdp(td)
                 t3 = time.perf_counter()
                 s["policy" if layer == "c" else "set action"] += t1 - t0
                 s["env.step"] += t2 - t1

@@ -9,7 +9,12 @@ from tensordict import TensorDict
 from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
-from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation, filter_update
+from oversight_rl.envs.transforms import (
+    HawkesFilterBank,
+    PolicyObservation,
+    filter_update,
+)
+from oversight_rl.masks import rows_with_any
 from oversight_rl.physics.params import ModelParams
 
 RATES = torch.tensor(ModelParams().filter_rates)
@@ -155,3 +160,34 @@ def test_the_shared_decay_row_of_paths_in_lockstep_is_the_per_path_exp_bit_for_b
         for e in (elapsed, mixed):
             per_path = filters * torch.exp(-e[..., None] * rates)
             assert torch.equal(filter_update(filters, e, ages, no_incident, rates), per_path)
+
+
+@pytest.mark.parametrize("slots", [1, 2, 3, 8])
+def test_filter_update_with_incidents_matches_the_dense_sum_at_any_report_size(slots):
+    """The sparse update (rows with an incident found by reading each row's mask as integer
+    words) equals the dense sum over every slot, for report sizes whose rows are 2 to 16 bytes,
+    and takes filters that are not contiguous."""
+    g = torch.Generator().manual_seed(slots)
+    n = 300
+    mask = torch.rand(n, 2, slots, generator=g) < 0.05
+    mask[5] = True  # a row full of incidents
+    ages = torch.rand(n, 2, slots, generator=g, dtype=torch.float64) * 0.06
+    elapsed = torch.full((n, 1), 0.0625, dtype=torch.float64)
+    filters = torch.rand(n, len(RATES), 2, generator=g, dtype=torch.float64).transpose(1, 2)
+    dense = filters * torch.exp(-elapsed[..., None] * RATES) + (
+        mask[..., None] * torch.exp(-ages[..., None] * RATES)
+    ).sum(-2)
+    before = filters.clone()
+    out = filter_update(filters, elapsed, ages, mask, RATES)
+    torch.testing.assert_close(out, dense, rtol=1e-14, atol=1e-14)
+    assert torch.equal(filters, before)  # the input is left as it was
+    assert torch.equal(rows_with_any(mask), mask.flatten(1).any(1).nonzero().squeeze(1))
+
+
+@pytest.mark.parametrize("width", [1, 3, 4, 6, 8, 16, 17])
+def test_rows_with_any_is_the_row_wise_any(width):
+    g = torch.Generator().manual_seed(width)
+    mask = torch.rand(257, width, generator=g) < 0.1
+    for m in (mask, mask.t().contiguous().t()):  # contiguous and not
+        assert torch.equal(rows_with_any(m), m.any(1).nonzero().squeeze(1))
+    assert rows_with_any(torch.zeros(5, width, dtype=torch.bool)).numel() == 0

@@ -13,7 +13,6 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
-from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
 from oversight_rl.analysis.stats import BurstTracker, paired_difference, summarise
@@ -143,7 +142,7 @@ class Evaluator:
                     (epoch - nxt.get("incident_ages").double()).flatten(1),
                     nxt.get("incident_mask").flatten(1),
                 )
-                td = step_mdp(td)
+                td = env.step_mdp(td)
         if not bool(td.get("done").all()):
             raise RuntimeError("evaluation ended before the horizon on some paths")
         qv = info.get("qv").double().squeeze(-1)

@@ -28,7 +28,6 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import torch
-from torchrl.envs.utils import step_mdp
 
 from oversight_rl.analysis.evaluator import Policy
 from oversight_rl.analysis.stats import format_cell, format_table
@@ -237,7 +236,7 @@ def trace_paths(
             rec["terminal_reward"].append(terminal)
             rec["switches"].append(nxt.get(("info", "switches")).squeeze(-1))
             epoch(nxt, running)
-            td = step_mdp(td)
+            td = env.step_mdp(td)
     return {k: torch.stack([v.double() for v in vals], dim=1).numpy() for k, vals in rec.items()}
 
 

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import torch
 
+from oversight_rl.masks import rows_with_any
 from oversight_rl.physics.params import REWARD_COMPONENTS
 
 Z90 = 1.6448536269514722  # standard normal 0.95 quantile (the spec rounds it to 1.64485)
@@ -259,7 +260,7 @@ class BurstTracker:
         Raises:
             ValueError: if a used time is earlier than the last time already seen on its path.
         """
-        rows = mask.any(dim=1).nonzero().squeeze(1)  # most paths see no incident in a call
+        rows = rows_with_any(mask)  # most paths see no incident in a call
         if rows.numel() == 0:
             return
         mask, last_two = mask[rows], self.last_two[rows]

@@ -31,7 +31,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
-from torchrl.envs.utils import step_mdp
 
 from oversight_rl.envs.factory import EnvSpec, make_env, torch_dtype
 from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
@@ -228,7 +227,7 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             )
         self._td.set("action", _action_tensor(self._env, action, (3,)))
         nxt = self._env.step(self._td).get("next")
-        self._td = step_mdp(self._td)
+        self._td = self._env.step_mdp(self._td)
         terminated, truncated = bool(nxt.get("terminated")), bool(nxt.get("truncated"))
         self._ended = terminated or truncated
         return (

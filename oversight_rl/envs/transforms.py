@@ -17,8 +17,8 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
+from oversight_rl.masks import rows_with_any
 from oversight_rl.physics.params import ModelParams
-
 
 _LOCKSTEP_ROWS = 32  # rows of the shared decay block (a multiple of every SIMD loop's width)
 
@@ -31,10 +31,11 @@ def _decay(elapsed: torch.Tensor, rates: torch.Tensor) -> torch.Tensor:
     torch's vectorised ``exp`` makes it, as on the full tensor: the same numbers bit for bit
     (tested at the batch sizes of the committed runs), without one ``exp`` per path.
     """
-    first = elapsed.reshape(-1)[:1]
-    if elapsed.numel() > _LOCKSTEP_ROWS and bool((elapsed == first).all()):
-        block = torch.exp(-first.expand(_LOCKSTEP_ROWS)[:, None] * rates)
-        return block[0].expand(*elapsed.shape[:-1], 1, rates.numel())
+    if elapsed.numel() > _LOCKSTEP_ROWS:
+        low, high = torch.aminmax(elapsed)
+        if bool(low == high):  # NaN compares unequal: such a batch takes the general path
+            block = torch.exp(-low.expand(_LOCKSTEP_ROWS)[:, None] * rates)
+            return block[0].expand(*elapsed.shape[:-1], 1, rates.numel())
     return torch.exp(-elapsed[..., None] * rates)
 
 
@@ -54,15 +55,15 @@ def filter_update(
         mask: ``[..., C, S]`` which age slots hold an incident.
         rates: ``[K]`` filter rates.
     """
-    out = filters * _decay(elapsed, rates)
+    out = (filters * _decay(elapsed, rates)).contiguous()
     flat_mask = mask.reshape(-1, *mask.shape[-2:])
-    rows = flat_mask.flatten(1).any(1).nonzero().squeeze(1)  # most paths saw no incident
+    rows = rows_with_any(flat_mask)  # most paths saw no incident
     if rows.numel():
         row, channel, slot = flat_mask.index_select(0, rows).nonzero(as_tuple=True)
         row = rows[row]
         gains = torch.exp(-ages.reshape(flat_mask.shape)[row, channel, slot][:, None] * rates)
-        out = out.reshape(-1, *out.shape[-2:]).index_put((row, channel), gains, accumulate=True)
-        out = out.reshape(filters.shape)
+        # ``out`` is a new tensor of its own: the gains go in in place
+        out.view(-1, *out.shape[-2:]).index_put_((row, channel), gains, accumulate=True)
     return out
 
 
