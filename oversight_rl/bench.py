@@ -43,6 +43,7 @@ from collections import defaultdict
 
 import torch
 
+from oversight_rl import run_folder
 from oversight_rl.analysis.baselines import PureAIPolicy
 from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.cli import entry_point
@@ -65,19 +66,12 @@ LAYERS = {
 
 # ---------------------------------------------------------------------------------- helpers
 def _machine() -> dict:
-    cpu = platform.processor() or ""
-    with contextlib.suppress(OSError), open("/proc/cpuinfo") as f:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
     import torchrl
 
     return {
-        "platform": platform.platform(),
-        "cpu": cpu,
+        **run_folder.machine(),
         "cpu_count": os.cpu_count(),
-        "torch_threads": torch.get_num_threads(),
         "torch_interop_threads": torch.get_num_interop_threads(),
-        "kernel_threads": compiled.threads_if_loaded(),
-        "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY"),
         "python": platform.python_version(),
         "torch": torch.__version__,
         "torchrl": torchrl.__version__,
@@ -358,8 +352,9 @@ def bench_sim(args: argparse.Namespace) -> dict:
         "profile_decisions": args.profile_decisions, "microsteps": args.microstep,
     }
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
-    print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']})")
-    print(f"torch {machine['torch']} threads {machine['torch_threads']} (interop "
+    print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']}, "
+          f"torch kernels {machine['cpu_capability']})")
+    print(f"torch {machine['torch']} threads {machine['threads']} (interop "
           f"{machine['torch_interop_threads']}; compiled kernel {machine['kernel_threads']}; "
           f"OMP_WAIT_POLICY {machine['omp_wait_policy']}), torchrl {machine['torchrl']}, "
           f"python {machine['python']}")

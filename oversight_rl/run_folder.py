@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import logging
@@ -128,8 +129,25 @@ def git_commit() -> str | None:
     return f"{commit}+modified" if commit and modified else commit or None
 
 
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` where there is one)."""
+    cpu = platform.processor() or ""
+    with contextlib.suppress(OSError), open("/proc/cpuinfo") as f:
+        cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    return cpu
+
+
+def machine() -> dict:
+    """What of the machine a run's last bits depend on: the CPU and the vectorised kernels torch
+    picked for it (``ATEN_CPU_CAPABILITY``), the threads and OpenMP's wait policy."""
+    return {"platform": platform.platform(), "cpu": cpu_name(),
+            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+            "threads": torch.get_num_threads(), "kernel_threads": compiled.threads_if_loaded(),
+            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}
+
+
 def run_metadata(seed: int, **extra) -> dict:
-    """Seed, versions, commit and command line of the current run."""
+    """Seed, versions, commit, command line and machine of the current run."""
     return {
         "seed": seed,
         "command": " ".join(sys.argv),
@@ -142,9 +160,7 @@ def run_metadata(seed: int, **extra) -> dict:
             "tensordict": tensordict.__version__,
             "numba": compiled.numba_version(),
         },
-        "machine": {"platform": platform.platform(), "threads": torch.get_num_threads(),
-                    "kernel_threads": compiled.threads_if_loaded(),
-                    "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")},
+        "machine": machine(),
         **extra,
     }
 

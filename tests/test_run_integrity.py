@@ -130,6 +130,9 @@ def test_threads_auto_uses_every_usable_core_and_the_run_records_it(tmp_path):
     machine = json.loads((tmp_path / "run_info.json").read_text())["machine"]
     assert machine["threads"] == usable_cores()
     assert machine["omp_wait_policy"] == "PASSIVE"
+    # the last bits depend on the CPU's kernels: the run says which (ATEN_CPU_CAPABILITY wins)
+    assert machine["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert isinstance(machine["cpu"], str)
 
 
 @pytest.mark.parametrize("name", ["train", "evaluate", "solve"])
