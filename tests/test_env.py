@@ -179,6 +179,19 @@ def test_out_of_box_action_raises(make_env):
             env.step(td)
 
 
+def test_one_bad_action_in_a_large_batch_is_found(make_env):
+    """The box check reads each column's extremes in one vectorised pass: a single NaN or
+    out-of-box value deep inside a batch still raises."""
+    env = make_env(batch_size=1000)
+    td = env.reset()
+    for column, value in ((1, float("nan")), (2, 4.0001), (0, -1e-7), (0, float("nan"))):
+        action = torch.full((1000, 3), 0.5, dtype=env.dtype)
+        action[517, column] = value
+        td["action"] = action
+        with pytest.raises(ValueError, match=rf"component {column} .* on 1 path"):
+            env.step(td)
+
+
 def test_bool_and_integer_actions_are_refused_naming_the_dtype(make_env):
     env = make_env(batch_size=2)
     td = env.reset()

@@ -213,7 +213,7 @@ class TurbulentOversightEnv(EnvBase):
         state = self._state
         if state is None:
             raise RuntimeError("TurbulentOversightEnv.step called before reset")
-        if bool((state.microstep >= self.sim.steps_per_episode).any()):
+        if int(state.microstep.max()) >= self.sim.steps_per_episode:
             raise RuntimeError(
                 "TurbulentOversightEnv.step called on paths that reached the horizon; "
                 "reset them first (the '_reset' mask, or step_and_maybe_reset)"
@@ -241,8 +241,10 @@ class TurbulentOversightEnv(EnvBase):
         action = action.detach().to(self.dtype)
         spec = self.action_spec
         low, high = self._action_box
-        bad = ~((action >= low) & (action <= high))  # NaN compares False: flagged too
-        if bool(bad.any()):
+        # one pass for each column's extremes (a NaN makes them NaN, which compares False)
+        smallest, largest = torch.aminmax(action, dim=0)
+        if not bool(((smallest >= low) & (largest <= high)).all()):
+            bad = ~((action >= low) & (action <= high))  # NaN compares False: flagged too
             column = int(bad.any(0).nonzero()[0])
             lo, hi = float(spec.space.low[..., column].min()), float(spec.space.high[..., column].max())
             values = action[..., column][bad[..., column]]
