@@ -26,8 +26,10 @@ Layers (a) to (c) are timed from the reset state, after one short warm-up run (`
 decisions); (d) is warmed up by a 2-path evaluation. Every run uses the same seed, so each repeat
 and each layer simulates the same paths. Then "where the time goes" for the largest batch: a
 ``torch.profiler`` table of the raw simulator, a split of ``Simulator.advance`` into its noise
-draws, its incident candidates and the rest (the microstep loop and the incident report), and the
-per-decision TensorDict / transform / policy overhead of the env layers.
+draws, its incident candidates and the rest (the microstep loop and the incident report), the
+per-decision TensorDict / transform / policy overhead of the env layers, and TorchRL's own cost
+per decision (the loop of (c) on an env whose step and transforms return prebuilt entries: what
+no change to the simulator or the transforms can remove).
 """
 
 from __future__ import annotations
@@ -42,6 +44,9 @@ import time
 from collections import defaultdict
 
 import torch
+from tensordict import TensorDictBase
+from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs.transforms import Transform
 
 from oversight_rl import run_folder
 from oversight_rl.analysis.baselines import PureAIPolicy
@@ -284,6 +289,58 @@ def env_overhead(setup: _Setup, decisions: int) -> dict:
     return out
 
 
+class _PrebuiltEnv(TurbulentOversightEnv):
+    """The env with all its specs and keys, whose step returns a prebuilt tensordict."""
+
+    prebuilt: TensorDictBase
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self.prebuilt.clone(False)
+
+
+class _Prebuilt(Transform):
+    """Writes a prebuilt entry with its spec: a transform that does no work."""
+
+    def __init__(self, key: str, value: torch.Tensor, spec) -> None:
+        super().__init__(in_keys=[], out_keys=[key])
+        self.value, self.spec = value, spec
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase):
+        return next_tensordict.set(self.out_keys[0], self.value)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase):
+        return tensordict_reset.set(self.out_keys[0], self.value)
+
+    def transform_observation_spec(self, observation_spec):
+        observation_spec[self.out_keys[0]] = self.spec.clone()
+        return observation_spec
+
+
+def torchrl_floor(setup: _Setup, decisions: int) -> float:
+    """TorchRL's own cost in ms per decision: the loop of layer (c) (policy, ``env.step``,
+    ``env.step_mdp``) on an env with the same specs and keys whose step returns a prebuilt
+    tensordict, behind transforms that write prebuilt entries (no simulation, no transform
+    work)."""
+    full = setup.full
+    full.set_seed(setup.seed)
+    with torch.no_grad():
+        stepped = full.step(setup.policy(full.reset())).get("next")
+    keys = [t.out_keys[0] for t in full.transform]
+    base = _PrebuiltEnv(setup.params, batch_size=setup.n, initial_regime=AI, seed=setup.seed,
+                        dtype=setup.dtype, recommender=setup.recommender)
+    base.prebuilt = stepped.exclude(*keys)
+    env = TransformedEnv(base, Compose(
+        *(_Prebuilt(k, stepped.get(k), full.observation_spec[k]) for k in keys)
+    ))
+    td = env.reset()
+    with torch.no_grad():
+        for _ in range(2):  # the first pass warms up
+            t0 = time.perf_counter()
+            for _ in range(decisions):
+                td = env.step_mdp(env.step(setup.policy(td)))
+    return (time.perf_counter() - t0) / decisions * 1e3
+
+
 # ---------------------------------------------------------------------------------- report
 _HEAD = (f"{'layer':<27} {'microstep':>9} {'batch':>6} {'dtype':>8} {'s/horizon':>10} "
          f"{'median':>8} "
@@ -331,6 +388,9 @@ def _print_where(where: dict) -> None:
         print(f"\n{LAYERS[layer]}: ms per decision")
         for k, v in ms.items():
             print(f"  {k:<32} {v:>9.2f}")
+    print(f"\nTorchRL's own cost: {where['torchrl_floor_ms']:.2f} ms per decision (the loop of "
+          "(c) on an env with the same specs whose step\nreturns a prebuilt tensordict, behind "
+          "transforms that write prebuilt entries)")
 
 
 def bench_sim(args: argparse.Namespace) -> dict:
@@ -390,6 +450,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
             except (AttributeError, TypeError, ValueError) as err:  # internals may change
                 part["advance_split"] = {"error": f"{type(err).__name__}: {err}"}
         part["env_overhead"] = env_overhead(setup, decisions)
+        part["torchrl_floor_ms"] = torchrl_floor(setup, max(decisions, 100))
         print(f"\nwhere the time goes (batch {setup.n}, {args.dtype}, {microstep} microsteps, "
               f"first {decisions} decisions)")
         _print_where(part)

@@ -233,3 +233,4 @@ def test_bench_sim_compares_the_eager_and_compiled_microsteps(tmp_path):
     assert "advance_split" in result["where"]["eager"]
     assert "advance_split" not in result["where"]["compiled"]
     assert all(row["path_microsteps_per_s_best"] > 0 for row in result["results"])
+    assert all(result["where"][m]["torchrl_floor_ms"] > 0 for m in ("eager", "compiled"))
