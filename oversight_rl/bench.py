@@ -109,6 +109,15 @@ class _Timers:
 
 
 # ---------------------------------------------------------------------------------- the layers
+def _policy_steps(env, td: TensorDictBase, policy, decisions: int) -> tuple[float, TensorDictBase]:
+    """Seconds of ``decisions`` policy calls, env steps and ``env.step_mdp`` from ``td``, and the
+    last tensordict (the loop of layer (c))."""
+    t0 = time.perf_counter()
+    for _ in range(decisions):
+        td = env.step_mdp(env.step(policy(td)))
+    return time.perf_counter() - t0, td
+
+
 class _Setup:
     """The objects of one (batch, dtype) measurement, built once and reused by every repeat."""
 
@@ -150,9 +159,7 @@ class _Setup:
                     td.set("action", self.action)
                     td = env.step_mdp(env.step(td))
             else:
-                t0 = time.perf_counter()
-                for _ in range(decisions):
-                    td = env.step_mdp(env.step(self.policy(td)))
+                return _policy_steps(env, td, self.policy, decisions)[0]
             return time.perf_counter() - t0
 
     def warm_up(self, layer: str, decisions: int) -> None:
@@ -332,13 +339,10 @@ def torchrl_floor(setup: _Setup, decisions: int) -> float:
     env = TransformedEnv(base, Compose(
         *(_Prebuilt(k, stepped.get(k), full.observation_spec[k]) for k in keys)
     ))
-    td = env.reset()
     with torch.no_grad():
-        for _ in range(2):  # the first pass warms up
-            t0 = time.perf_counter()
-            for _ in range(decisions):
-                td = env.step_mdp(env.step(setup.policy(td)))
-    return (time.perf_counter() - t0) / decisions * 1e3
+        _, td = _policy_steps(env, env.reset(), setup.policy, decisions)  # the warm-up
+        seconds, _ = _policy_steps(env, td, setup.policy, decisions)
+    return seconds / decisions * 1e3
 
 
 # ---------------------------------------------------------------------------------- report
