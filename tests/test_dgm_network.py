@@ -15,7 +15,7 @@ from oversight_rl.dgm.hjb import PureHumanHJB
 from oversight_rl.dgm.network import DGMNet, DGMValue
 from oversight_rl.dgm.train import TrainConfig, train
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.training.schedule import cosine_factor
+from oversight_rl.schedule import cosine_factor
 
 F64 = torch.float64
 

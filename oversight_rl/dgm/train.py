@@ -24,7 +24,7 @@ from tqdm.auto import tqdm
 from oversight_rl.checks import check_range
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.hjb import REGIME_NAMES, BenchmarkHJB, StatePoints
-from oversight_rl.training.schedule import cosine_factor
+from oversight_rl.schedule import cosine_factor
 
 DevCallback = Callable[[], dict[str, float]]  # -> {start: mean objective on the dev paths}
 
