@@ -20,7 +20,8 @@ resume: null                    # a run folder (or checkpoint file) to continue;
 stop_after_transitions: null    # stop (resumably) after this many transitions in total
 checkpoint_interval: 786432     # transitions between resumable checkpoints (checkpoints/last.pt;
                                 # also written at the end, at a stop and at a Ctrl-C)
-log_interval: 32768             # transitions between logged training metrics (their averages)
+log_episodes: 1                 # whole episodes of every path between logged training metrics
+                                # (their averages: comparable from point to point)
 progress: true
 threads: 1                      # torch intra-op threads: an integer, auto (every usable core)
                                 # or null (torch's default). The committed reports used 1; the

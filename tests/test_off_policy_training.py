@@ -23,8 +23,8 @@ from oversight_rl.training.checkpoint import load_checkpoint, load_policy
 
 register_configs()
 
-# 48 vector steps of 16 paths (8 uniform warm-up steps, then 2 updates of 32 per step), dev
-# evaluations at 384 and 768 transitions on 8 paths per start, final evaluation on 16 per start;
+# 48 vector steps of 16 paths (8 uniform warm-up steps, then 2 updates of 32 per step), three
+# episodes of 16 decisions (horizon 0.8), dev evaluations at 0, 384 and 768 transitions on 8 paths per start, final evaluation on 16 per start;
 # a 512-transition replay keeps last.pt small (and is overwritten from step 32 on)
 TINY = [
     "experiment=smoke",
@@ -38,7 +38,8 @@ TINY = [
     "eval.paths=16",
     "eval.progress=false",
     "checkpoint_interval=256",
-    "log_interval=128",
+    "env.params.horizon=0.8",
+    "log_episodes=1",
     "progress=false",
     "report.figures=false",
     "report.benchmarks=[]",
@@ -80,7 +81,7 @@ def test_smoke_training_selects_evaluates_and_reports(tmp_path, algo):
     summary = train(_compose([*TINY, *_algo(algo)]), run)
     info = json.loads((run / "run_info.json").read_text())
     assert info["status"] == "finished" and info["transitions"] == 768 and info["rounds"] == 48
-    assert [h["transitions"] for h in info["dev_history"]] == [384, 768]
+    assert [h["transitions"] for h in info["dev_history"]] == [0, 384, 768]
     assert info["learner_state"]["updates"] == 2 * (48 - 8)
     assert info["learner_state"]["replay_size"] == 512  # full (CT-DDPG: 32 steps of 16 paths)
     table = (run / "table.md").read_text()
@@ -96,13 +97,14 @@ def test_smoke_training_selects_evaluates_and_reports(tmp_path, algo):
     assert policy.filters is algo.startswith("hawkes_") and repr(policy) == ALGOS[algo]
     cfg = best["config"]
     records = Evaluator(
-        EnvSpec(ModelParams()), paths=16, seed=cfg["eval"]["seed"], filters=policy.filters,
+        EnvSpec(ModelParams(horizon=0.8)), paths=16, seed=cfg["eval"]["seed"],
+        filters=policy.filters,
         progress=False,
     ).run(policy)
     for start, stats in summary.items():
         assert records[start]["objective"].mean().item() == stats["objective"]["mean"]
     train_csv = (run / "metrics" / "train.csv").read_text().splitlines()
-    assert len(train_csv) == 1 + 768 // 128  # one row per log interval
+    assert len(train_csv) == 1 + 3  # one row per episode of every path
     assert "loss_actor" in train_csv[0] and "replay_size" in train_csv[0]
 
 

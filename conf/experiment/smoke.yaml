@@ -12,6 +12,5 @@ eval:
   dev_interval: 4096
 algo:
   minibatch_size: 256
-log_interval: 2048
 report:
   path_candidates: 16

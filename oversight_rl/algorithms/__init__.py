@@ -43,7 +43,7 @@ def make_learner(
     if name not in LEARNERS:
         raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
     schema, cls = LEARNERS[name]
-    extra = {"params": params} if getattr(cls, "uses_params", False) else {}
+    extra = {"params": params} if cls.uses_params else {}
     return cls(
         structured(schema, algo, "algo"),
         structured(ModelConfig, model, "model"),

@@ -12,14 +12,16 @@ everything else (networks, losses, optimisers, replay buffers) to itself.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, ClassVar
 
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
 from oversight_rl.checks import check_range
-from oversight_rl.models.actor_critic import DeterministicPolicy
+from oversight_rl.models.actor_critic import DeterministicPolicy, ModelConfig
 
 TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale, what losses read
 
@@ -57,8 +59,6 @@ class AlgoConfig:
     lr_decay_end: int = 11_796_480
     lr_final_factor: float = 0.1
 
-    on_policy = True  # a class attribute of each learner's config, not a setting
-
     def __post_init__(self) -> None:
         check_range("algo.reward_scale", self.reward_scale, 0.0, low_open=True)
         check_range("algo.rollout_decisions", self.rollout_decisions, 1, integer=True)
@@ -71,44 +71,69 @@ class AlgoConfig:
         check_range("algo.lr_final_factor", self.lr_final_factor, 0.0, 1.0, low_open=True)
 
 
-class Learner(Protocol):
-    """A learner of the shared training loop.
+class Learner(ABC):
+    """The contract between a learner and the shared training loop: every hook the loop, the
+    config checks and :func:`~oversight_rl.algorithms.make_learner` call.
+
+    Class attributes:
+        on_policy: True if the learner learns from each rollout and forgets it (PPO), False if
+            it keeps a replay (SAC, DDPG, CT-DDPG).
+        uses_params: True if the constructor takes the model parameters as ``params`` (CT-DDPG's
+            value network knows the terminal payoff and the horizon).
+        rollout_keys: the root keys of a transition the learner needs (``("next", ...)`` entries
+            included); the collector keeps only these.
 
     Attributes:
-        config: its :class:`AlgoConfig` (``config.on_policy`` tells the two kinds apart).
+        config: its :class:`AlgoConfig`.
         filters: whether the learner sees the Hawkes filter bank (False: the 40 filter inputs
             stay zero, in training and in evaluation).
         collection_policy: the exploring policy of data collection; writes ``"action"`` (the
             physical controls) and whatever ``update`` needs (e.g. latent and log-probability).
-        rollout_keys: the root keys of a transition the learner needs (``("next", ...)`` entries
-            included); the collector keeps only these.
     """
 
+    on_policy: ClassVar[bool]
+    uses_params: ClassVar[bool] = False
+    rollout_keys: ClassVar[tuple]
     config: AlgoConfig
     filters: bool
     collection_policy: TensorDictModuleBase
-    rollout_keys: tuple
 
+    @classmethod
+    def check_settings(
+        cls, config: AlgoConfig, model: ModelConfig, control_high: Sequence[float], envs: int,
+        total_transitions: int,
+    ) -> None:
+        """Checks across config groups at start-up, before anything is built (``envs``
+        parallel paths, a budget of ``total_transitions``); raises ``ValueError`` naming the
+        field and its allowed range. Nothing by default."""
+
+    @abstractmethod
     def before_collect(self, transitions: int, total: int) -> None:
         """Called before each collection round: ``transitions`` of the budget's ``total`` were
         collected before it."""
 
+    @abstractmethod
     def update(self, rollout: TensorDictBase, transitions: int) -> dict[str, float]:
         """Learn from one round ``[envs, rollout_decisions]``; ``transitions`` is the number
         of transitions collected before it (the schedules' position). Returns scalar metrics
         (logged under ``train/``)."""
 
+    @abstractmethod
     def final_state(self) -> dict[str, float]:
         """Scalars of the learner's end state for the run report (e.g. SAC's temperature)."""
 
+    @abstractmethod
     def deploy_policy(self) -> DeterministicPolicy:
         """The deterministic policy that evaluation runs."""
 
+    @abstractmethod
     def state_dict(self) -> dict[str, Any]:
         """Everything a resumed run needs (networks, optimisers, targets, replay)."""
 
+    @abstractmethod
     def policy_state_dict(self) -> dict[str, Any]:
         """What :meth:`deploy_policy` needs, and nothing else (``best.pt``)."""
 
+    @abstractmethod
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore ``state_dict()`` or ``policy_state_dict()``."""

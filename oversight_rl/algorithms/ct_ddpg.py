@@ -52,9 +52,11 @@ SEGMENT_KEYS = (
 
 @dataclass
 class CTDDPGConfig(DDPGConfig):
-    """CT-DDPG's settings beside DDPG's: the segment lengths and the actor's initial Human
+    """CT-DDPG's settings beside DDPG's: the segment lengths, the actor's initial Human
     action and effort centres (they replace ``model.action_init`` and ``model.effort_init``,
-    which must then stay at their defaults)."""
+    which must then stay at their defaults), the orthogonal gain of the rate network's output
+    layer (0: a flat start) and the number of updates of value and rate before the actor's
+    first step."""
 
     name: str = "hawkes_ct_ddpg"
     label: str = "Hawkes-CT-DDPG"
@@ -63,9 +65,13 @@ class CTDDPGConfig(DDPGConfig):
     segment_max: int = 20
     action_init: float = 0.35
     effort_init: float = 0.45
+    rate_output_gain: float = 1.0
+    actor_delay_updates: int = 0
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        check_range("algo.rate_output_gain", self.rate_output_gain, 0.0)
+        check_range("algo.actor_delay_updates", self.actor_delay_updates, 0, integer=True)
         check_range("algo.segment_min", self.segment_min, 1, integer=True)
         check_range("algo.segment_max", self.segment_max, self.segment_min, integer=True)
         if self.segment_max > self.warmup_steps:
@@ -104,7 +110,7 @@ class CTDDPG(OffPolicyLearner):
     ) -> None:
         super().__init__(config, model, observation_dim, control_high)
         params = params or ModelParams()
-        self.check_settings(config, model, control_high)
+        self.check_centres(config, model, control_high)
         actor_model = dataclasses.replace(
             model, action_init=config.action_init, effort_init=config.effort_init
         )
@@ -116,7 +122,7 @@ class CTDDPG(OffPolicyLearner):
                 model, observation_dim, params.terminal_reward, params.horizon,
                 config.reward_scale,
             ),
-            make_rate_network(model, observation_dim),
+            make_rate_network(model, observation_dim, config.rate_output_gain),
             delta=params.decision_interval,
         )
         self.optimisers = {
@@ -130,8 +136,20 @@ class CTDDPG(OffPolicyLearner):
         }
         self._finish()
 
+    @classmethod
+    def check_settings(cls, config, model, control_high, envs, total_transitions) -> None:
+        """DDPG's checks, a segment fits in the replay, and :meth:`check_centres`."""
+        super().check_settings(config, model, control_high, envs, total_transitions)
+        if config.buffer_size // envs < config.segment_max:
+            raise ValueError(
+                f"algo.buffer_size={config.buffer_size} is out of range; allowed: at least "
+                f"algo.segment_max x collector.envs = {config.segment_max * envs} (a segment "
+                "needs that many vector steps in the replay)"
+            )
+        cls.check_centres(config, model, control_high)
+
     @staticmethod
-    def check_settings(
+    def check_centres(
         config: CTDDPGConfig, model: ModelConfig, control_high: Sequence[float]
     ) -> None:
         """The actor's Human centres are ``algo.action_init``/``algo.effort_init``, inside the
@@ -160,7 +178,15 @@ class CTDDPG(OffPolicyLearner):
 
     exploration = DDPG.exploration  # the same clipped Gaussian noise and schedule
 
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """``V(o)`` (the value of the state; the control's advantage is a rate)."""
+        return self.loss._value(batch.select("observation", "regime"),
+                                self.loss.value_network_params)
+
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         out = self.loss(batch)
-        self._step(out["loss_value"] + out["loss_actor"])
+        if self.updates < self.config.actor_delay_updates:  # the actor waits for the critic
+            self._step(out["loss_value"], ("critic",))
+        else:
+            self._step(out["loss_value"] + out["loss_actor"])
         return {k: float(out[k].detach()) for k in LOSS_METRICS}

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import DDPGLoss
 
@@ -25,7 +26,7 @@ from oversight_rl.algorithms.base import TRAIN_REWARD
 from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
-from oversight_rl.models.off_policy import make_deterministic_actor, make_q_critic
+from oversight_rl.models.off_policy import Q_VALUE, make_deterministic_actor, make_q_critic
 
 LOSS_METRICS = ("loss_actor", "loss_value", "pred_value", "target_value")
 
@@ -100,6 +101,12 @@ class DDPG(OffPolicyLearner):
         c = self.config
         return "noise", noise_std(transitions, total, c.noise_start, c.noise_end,
                                   c.noise_decay_fraction)
+
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """``Q(o, v)``."""
+        loss = self.loss
+        with loss.value_network_params.to_module(loss.value_network):
+            return loss.value_network(batch.select(*loss.value_network.in_keys)).get(Q_VALUE)
 
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         out = self.loss(batch)

@@ -21,7 +21,7 @@ routed networks read ``("next", "regime")``).
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -32,7 +32,8 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.data.replay_buffers import RandomSampler
 from torchrl.objectives import LossModule, SoftUpdate, ValueEstimators
 
-from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, scale_rewards
+from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, Learner, scale_rewards
+from oversight_rl.algorithms.value_check import EpisodeValueCheck
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import DeterministicPolicy, ModelConfig
 from oversight_rl.models.off_policy import CONTROL, ExplorationPolicy, deployment_module
@@ -67,8 +68,6 @@ class OffPolicyConfig(AlgoConfig):
     tau: float = 0.005
     gamma: float = 1.0
 
-    on_policy = False
-
     def __post_init__(self) -> None:
         super().__post_init__()
         check_range("algo.buffer_size", self.buffer_size, self.minibatch_size, integer=True)
@@ -83,7 +82,7 @@ def scheduled_adam(params: Iterable[torch.Tensor], lr: float) -> tuple[torch.opt
     return torch.optim.Adam(params, lr=lr), lr
 
 
-class OffPolicyLearner(ABC):
+class OffPolicyLearner(Learner):
     """Replay, warm-up, update-to-data ratio and Polyak targets around a TorchRL loss.
 
     Subclasses build ``self.actor`` (writing ``"control"``), ``self.loss`` (a TorchRL
@@ -99,6 +98,7 @@ class OffPolicyLearner(ABC):
         control_high: upper bounds ``(a_max, e_max, nu_max)`` of the physical controls.
     """
 
+    on_policy = False
     rollout_keys = (
         "observation",
         "regime",
@@ -126,6 +126,24 @@ class OffPolicyLearner(ABC):
         self.control_high = tuple(float(h) for h in control_high)
         self.vector_steps = 0
         self.updates = 0
+        self.value_check = EpisodeValueCheck()
+
+    @classmethod
+    def check_settings(cls, config, model, control_high, envs, total_transitions) -> None:
+        """The first minibatch can be drawn from the warm-up's transitions, and the warm-up
+        ends inside the budget."""
+        warm = config.warmup_steps * envs
+        if config.minibatch_size > warm:
+            raise ValueError(
+                f"algo.minibatch_size={config.minibatch_size} is out of range; allowed: "
+                f"[1, {warm}] (the replay after the warm-up: algo.warmup_steps x "
+                "collector.envs transitions)"
+            )
+        if config.warmup_steps >= total_transitions // envs:
+            raise ValueError(
+                f"algo.warmup_steps={config.warmup_steps} is out of range; allowed: fewer than "
+                f"the budget's {total_transitions // envs} vector steps"
+            )
 
     def _one_step_targets(self) -> None:
         """TorchRL's one-step (TD(0)) critic targets with ``gamma`` (SAC, DDPG)."""
@@ -158,6 +176,11 @@ class OffPolicyLearner(ABC):
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         """One minibatch update of every network (targets excluded); returns metrics."""
 
+    @abstractmethod
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """The critic's value of the batch's (observation, control) pairs, in training-reward
+        units (no gradient)."""
+
     def before_collect(self, transitions: int, total: int) -> None:
         """Uniform controls during the warm-up, the learner's exploration after it."""
         policy = self.collection_policy
@@ -184,6 +207,13 @@ class OffPolicyLearner(ABC):
             "replay_size": len(self.buffer),
             "exploration_std": self.collection_policy.std,
         }
+        with torch.no_grad():
+            values = self.critic_value(rollout)
+        rewards, done = rollout.get(("next", TRAIN_REWARD)), rollout.get(("next", "done"))
+        for k in range(steps):  # the episode's mean value and return-to-go when it ends
+            metrics.update(self.value_check.add(
+                values[:, k].mean(), rewards[:, k].mean(), bool(done[:, k].all())
+            ))
         if not warm:
             return metrics
         optimisers = list(self.optimisers.values())
@@ -203,12 +233,13 @@ class OffPolicyLearner(ABC):
         """What the replay stores of a round: single transitions."""
         return rollout.select(*self.replay_keys).reshape(-1)
 
-    def _step(self, loss: torch.Tensor) -> None:
-        """Backward of the summed losses and a step of every optimiser."""
-        for optim, _ in self.optimisers.values():
+    def _step(self, loss: torch.Tensor, names: Sequence[str] | None = None) -> None:
+        """Backward of the summed losses and a step of the named optimisers (all if None)."""
+        optimisers = [self.optimisers[k][0] for k in (names or self.optimisers)]
+        for optim in optimisers:
             optim.zero_grad(set_to_none=True)
         loss.backward()
-        for optim, _ in self.optimisers.values():
+        for optim in optimisers:
             optim.step()
 
     def final_state(self) -> dict[str, float]:
@@ -233,6 +264,7 @@ class OffPolicyLearner(ABC):
             "replay_generator": self.generator.get_state(),
             "vector_steps": self.vector_steps,
             "updates": self.updates,
+            "value_check": self.value_check.state_dict(),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -246,3 +278,4 @@ class OffPolicyLearner(ABC):
         self.generator.set_state(state["replay_generator"])
         self.buffer.set_rng(self.generator)  # one generator, the one saved in state_dict()
         self.vector_steps, self.updates = int(state["vector_steps"]), int(state["updates"])
+        self.value_check.load_state_dict(state["value_check"])

@@ -28,7 +28,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, scale_rewards
+from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, Learner, scale_rewards
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
@@ -88,7 +88,7 @@ def check_ppo_config(cfg: PPOConfig) -> None:
     check_range("algo.epochs", cfg.epochs, 1, integer=True)
 
 
-class PPO:
+class PPO(Learner):
     """Clipped PPO on regime-routed actors and critics.
 
     Args:
@@ -103,6 +103,7 @@ class PPO:
         ['actor', 'actor_optim', 'critic', 'critic_optim']
     """
 
+    on_policy = True
     rollout_keys = (
         "observation",
         "regime",
@@ -115,6 +116,16 @@ class PPO:
         ("next", "done"),
         ("next", "terminated"),
     )
+
+    @classmethod
+    def check_settings(cls, config, model, control_high, envs, total_transitions) -> None:
+        """Every minibatch comes from one rollout."""
+        size = envs * config.rollout_decisions
+        if config.minibatch_size > size:
+            raise ValueError(
+                f"algo.minibatch_size={config.minibatch_size} is out of range; allowed: "
+                f"[1, {size}] (the rollout size collector.envs x algo.rollout_decisions)"
+            )
 
     def __init__(
         self,

@@ -2,8 +2,8 @@
 
 A tanh-squashed Gaussian actor over the normalised controls (log-density of the *squashed*
 distribution, tanh Jacobian included; log-std clipped to ``[model.log_std_min,
-model.log_std_max]``, initially ``model.log_std_init``), twin critics ``Q(o, v)`` per regime with
-Polyak target critics, and a learned temperature: it starts at ``alpha_init`` (0.01) and follows
+model.log_std_max]``, initially ``model.log_std_init``), twin critics ``Q(o, v)`` per regime (two networks built
+apart, each orthogonally initialised) with Polyak target critics, and a learned temperature: it starts at ``alpha_init`` (0.01) and follows
 ``-log alpha (log pi + target_entropy)`` with Adam at ``alpha_lr``, clamped to
 ``[alpha_min, alpha_max]`` after each update. The critic target of a transition is
 
@@ -29,7 +29,7 @@ from oversight_rl.algorithms.base import TRAIN_REWARD
 from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
 from oversight_rl.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
-from oversight_rl.models.off_policy import CONTROL, make_q_critic, make_tanh_actor
+from oversight_rl.models.off_policy import CONTROL, Q_VALUE, make_q_critic, make_tanh_actor
 
 LOSS_METRICS = ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy")
 
@@ -73,9 +73,11 @@ class SAC(OffPolicyLearner):
     ) -> None:
         super().__init__(config, model, observation_dim, control_high)
         self.actor = make_tanh_actor(model, observation_dim, control_high)
+        # two critics built apart, each with the project's orthogonal initialisation: given one
+        # network, TorchRL would redraw the copies' weights uniformly between its min and max
         self.loss = SACLoss(
             self.actor,
-            make_q_critic(model, observation_dim),
+            [make_q_critic(model, observation_dim) for _ in range(2)],
             num_qvalue_nets=2,
             loss_function="l2",
             alpha_init=config.alpha_init,
@@ -106,6 +108,16 @@ class SAC(OffPolicyLearner):
 
     def exploration(self, transitions: int, total: int) -> tuple[str, float]:
         return "sample", 0.0
+
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """The mean of the twin critics' ``Q(o, v)``."""
+        loss = self.loss
+        td = batch.select(*loss.qvalue_network.in_keys)
+        values = []
+        for params in loss.qvalue_network_params.unbind(0):
+            with params.to_module(loss.qvalue_network):
+                values.append(loss.qvalue_network(td.copy()).get(Q_VALUE))
+        return torch.stack(values).mean(0)
 
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         out = self.loss(batch)

@@ -89,7 +89,7 @@ SEED_MEASURES = (("objective", "objective"), ("human_time_pct", "Human time (%)"
 
 # settings that may differ between the jobs of one study without changing their results
 _IGNORED = re.compile(
-    r"^(seed|resume|stop_after_transitions|checkpoint_interval|log_interval|progress|threads|kernel_threads|"
+    r"^(seed|resume|stop_after_transitions|checkpoint_interval|log_episodes|progress|threads|kernel_threads|"
     r"eval\.progress|logger\..*|report\..*|env\.params\.("
     + "|".join(MULTIPLIERS)
     + r"))$"

@@ -77,9 +77,12 @@ def make_value_network(cfg: ModelConfig, observation_dim: int, terminal_reward: 
     )
 
 
-def make_rate_network(cfg: ModelConfig, observation_dim: int) -> TensorDictModule:
-    """The routed rate ``q(o, v)`` writing ``"rate"``."""
+def make_rate_network(cfg: ModelConfig, observation_dim: int,
+                      output_gain: float = 1.0) -> TensorDictModule:
+    """The routed rate ``q(o, v)`` writing ``"rate"``; its output layer has orthogonal gain
+    ``output_gain`` (0: a flat start, ``q`` constant and every advantage zero until the rate
+    is learned from data)."""
     routed = tie_regimes_and_zero_filters(
-        routed_mlps(cfg, observation_dim + N_CONTROLS, 1, cfg.value_output_gain), observation_dim
+        routed_mlps(cfg, observation_dim + N_CONTROLS, 1, output_gain), observation_dim
     )
     return TensorDictModule(RoutedQ(routed), in_keys=[*OBSERVATION_KEYS, CONTROL], out_keys=[RATE])

@@ -58,7 +58,7 @@ def build(
         settings.collector.total_transitions,
         settings.eval.dev_interval,
         settings.checkpoint_interval,
-        settings.log_interval,
+        settings.log_episodes * settings.collector.envs * params.decisions_per_episode,
         header,
         settings.progress,
         final_paths=settings.eval.paths,

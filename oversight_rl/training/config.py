@@ -123,7 +123,7 @@ class TrainSettings:
     seed: int
     stop_after_transitions: int | None
     checkpoint_interval: int
-    log_interval: int
+    log_episodes: int
     threads: int | None
     kernel_threads: int | None
     progress: bool
@@ -142,8 +142,8 @@ def training_schemas() -> list[tuple[str, str, type]]:
 
 
 def check_budget(algo: AlgoConfig, collector: CollectorConfig) -> None:
-    """The budget is a whole number of update rounds, and every minibatch can be drawn: from
-    one rollout (on-policy) or from the replay after the warm-up (off-policy)."""
+    """The budget is a whole number of update rounds (the learner's
+    :meth:`~oversight_rl.algorithms.base.Learner.check_settings` checks its minibatches)."""
     size = collector.envs * algo.rollout_decisions
     total = collector.total_transitions
     if total < size or total % size:
@@ -152,31 +152,6 @@ def check_budget(algo: AlgoConfig, collector: CollectorConfig) -> None:
             f"collector.total_transitions={total} is not a whole number of update rounds of "
             f"collector.envs x algo.rollout_decisions = {size}; allowed: multiples of {size} "
             f"(e.g. {low} or {low + size})"
-        )
-    if algo.on_policy:
-        if algo.minibatch_size > size:
-            raise ValueError(
-                f"algo.minibatch_size={algo.minibatch_size} is out of range; allowed: [1, {size}] "
-                "(the rollout size collector.envs x algo.rollout_decisions)"
-            )
-        return
-    segment_max = getattr(algo, "segment_max", None)  # CT-DDPG's segment replay
-    if segment_max is not None and algo.buffer_size // collector.envs < segment_max:
-        raise ValueError(
-            f"algo.buffer_size={algo.buffer_size} is out of range; allowed: at least "
-            f"algo.segment_max x collector.envs = {segment_max * collector.envs} (a segment "
-            "needs that many vector steps in the replay)"
-        )
-    warm = algo.warmup_steps * collector.envs
-    if algo.minibatch_size > warm:
-        raise ValueError(
-            f"algo.minibatch_size={algo.minibatch_size} is out of range; allowed: [1, {warm}] "
-            "(the replay after the warm-up: algo.warmup_steps x collector.envs transitions)"
-        )
-    if algo.warmup_steps >= total // collector.envs:
-        raise ValueError(
-            f"algo.warmup_steps={algo.warmup_steps} is out of range; allowed: fewer than the "
-            f"budget's {total // collector.envs} vector steps"
         )
 
 
@@ -214,9 +189,10 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     groups = {name: structured(schema, cfg[name], name) for name, schema in schemas.items()}
     algo, collector, evaluation = groups["algo"], groups["collector"], groups["eval"]
     check_budget(algo, collector)
-    check_learner = getattr(LEARNERS[learner][1], "check_settings", None)
-    if check_learner is not None:  # a learner's own checks across groups
-        check_learner(algo, groups["model"], control_high(groups["env"].params))
+    LEARNERS[learner][1].check_settings(  # the learner's own checks across groups
+        algo, groups["model"], control_high(groups["env"].params), collector.envs,
+        collector.total_transitions,
+    )
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
     seed = cfg.seed
@@ -233,7 +209,7 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     if stop is not None:
         check_range("stop_after_transitions", stop, 1, integer=True)
     intervals = {}
-    for name in ("checkpoint_interval", "log_interval"):
+    for name in ("checkpoint_interval", "log_episodes"):
         intervals[name] = cfg.get(name)
         check_range(name, intervals[name], 1, integer=True)
     threads = resolve_threads(cfg.get("threads"))

@@ -4,13 +4,13 @@
 hook ``learner.before_collect``, one :meth:`RolloutCollector.rollout` of
 ``algo.rollout_decisions`` decisions (PPO: a 32-decision rollout; the off-policy learners: one
 vector step) and ``learner.update``. Every cadence counts transitions: every ``dev_interval``
-transitions (and after the last round) it evaluates the learner's deterministic policy on the
-development paths and writes the policy-only ``best.pt`` when the equal-weight mean of the
-start values improves; every ``checkpoint_interval`` transitions (and at the end, a stop or a
+transitions (and before the first round and after the last) it evaluates the learner's
+deterministic policy on the development paths and writes the policy-only ``best.pt`` when the
+equal-weight mean of the start values improves (the initial policy is a candidate too); every ``checkpoint_interval`` transitions (and at the end, a stop or a
 Ctrl-C) it writes the full resumable ``last.pt``, so that a run stopped after round ``k`` and
 resumed is identical, bit for bit, to an uninterrupted one (the development evaluation runs
 under ``torch.random.fork_rng``, so it never moves the training RNG); every ``log_interval``
-transitions it logs the metrics averaged since the last log. A progress bar shows
+transitions (whole episodes of every path) it logs the metrics averaged since the last log. A progress bar shows
 transitions, rate, the latest development value and an ETA (:func:`eta_seconds`) that counts
 the remaining rounds, the remaining development evaluations and the final evaluation; metrics
 go to the run's logger under ``train/``, ``eval/`` and ``time/``.
@@ -179,7 +179,9 @@ class Trainer:
         total_transitions: the budget (a whole number of rounds).
         dev_interval: transitions between development evaluations.
         checkpoint_interval: transitions between ``last.pt`` checkpoints.
-        log_interval: transitions between logged training metrics.
+        log_interval: transitions between logged training metrics (whole episodes of every
+            path, so that a logged average does not depend on where in the episode it was
+            taken: the paths run in lockstep).
         header: entries stored in every checkpoint besides the loop's own (the composed config,
             observation size, control bounds).
         progress: show the progress bar.
@@ -323,11 +325,13 @@ class Trainer:
             # tqdm's own remaining time counts transitions only: the postfix eta= counts all
             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, {rate_fmt}{postfix}]",
         )
-        self._postfix(bar)
         stopped = interrupted = False
         guard = self.interrupts
         guard.deferring = True
         try:
+            if not s.dev_history:  # the initial policy is a candidate: a learner that only
+                self._develop()  # harms its start reports its start
+            self._postfix(bar)
             while s.transitions < self.total:
                 if stop_after is not None and s.transitions >= stop_after:
                     stopped = True

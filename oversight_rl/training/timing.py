@@ -30,6 +30,7 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_module
 
+from oversight_rl.algorithms import LEARNERS
 from oversight_rl.config import register_configs
 from oversight_rl.physics import compiled
 from oversight_rl.threads import threads_argument, use_threads
@@ -80,8 +81,9 @@ def main(argv: list[str] | None = None) -> dict:
     settings = check_train_config(cfg)
     use_threads(args.threads or settings.threads, settings.kernel_threads)
     algo = settings.algo
-    rounds = args.rounds or (3 if algo.on_policy else 30)
-    warmup = 1 if algo.on_policy else algo.warmup_steps + 1
+    on_policy = LEARNERS[algo.learner][1].on_policy
+    rounds = args.rounds or (3 if on_policy else 30)
+    warmup = 1 if on_policy else algo.warmup_steps + 1
     with tempfile.TemporaryDirectory() as tmp:
         trainer, _ = build(cfg, settings, Path(tmp), None)
         size, learner = trainer.round_size, trainer.learner
@@ -89,7 +91,7 @@ def main(argv: list[str] | None = None) -> dict:
         timed = [_timed_round(trainer, (warmup + k) * size) for k in range(rounds)]
         per_round = {k: statistics.median(r[k] for r in timed) for k in timed[0]}
         parts = {}
-        if not algo.on_policy:
+        if not on_policy:
             parts["replay_sample"] = _median_seconds(learner.buffer.sample)
             parts["target_update"] = _median_seconds(learner.target_updater.step)
             parts["updates_per_round"] = algo.updates_per_step * algo.rollout_decisions
@@ -104,7 +106,7 @@ def main(argv: list[str] | None = None) -> dict:
             dev_seconds = time.perf_counter() - t0
     c, e = settings.collector, settings.eval
     n_rounds = c.total_transitions // size
-    n_warm = 0 if algo.on_policy else algo.warmup_steps
+    n_warm = 0 if on_policy else algo.warmup_steps
     warm_round = statistics.median(r["simulation"] + r["policy"] for r in warm[:n_warm] or warm)
     n_dev = -(-c.total_transitions // e.dev_interval)
     estimate = {
