@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
@@ -117,6 +118,11 @@ class Learner(ABC):
         """Learn from one round ``[envs, rollout_decisions]``; ``transitions`` is the number
         of transitions collected before it (the schedules' position). Returns scalar metrics
         (logged under ``train/``)."""
+
+    @abstractmethod
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """What the critic believes: its value of the batch's decisions (``Q(o, v)``, or
+        ``V(o)`` for a state-value critic) in training-reward units, ``[*batch, 1]``."""
 
     @abstractmethod
     def final_state(self) -> dict[str, float]:

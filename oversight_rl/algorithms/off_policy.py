@@ -176,11 +176,6 @@ class OffPolicyLearner(Learner):
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
         """One minibatch update of every network (targets excluded); returns metrics."""
 
-    @abstractmethod
-    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
-        """The critic's value of the batch's (observation, control) pairs, in training-reward
-        units (no gradient)."""
-
     def before_collect(self, transitions: int, total: int) -> None:
         """Uniform controls during the warm-up, the learner's exploration after it."""
         policy = self.collection_policy

@@ -239,6 +239,10 @@ class PPO(Learner):
         )
         return metrics
 
+    def critic_value(self, batch: TensorDictBase) -> torch.Tensor:
+        """``V(o)``."""
+        return self.critic(batch.select("observation", "regime").copy()).get("state_value")
+
     # ------------------------------------------------------------------ deployment, checkpoints
     def deploy_policy(self) -> DeterministicPolicy:
         """The Gaussian-mean policy (shares the networks with this learner)."""
