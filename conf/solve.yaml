@@ -9,8 +9,11 @@ defaults:
 hydra:
   job:
     chdir: false
+  # a folder of its own (<date>_2 if another run started in the same second); one that holds
+  # another run is refused (oversight_rl/runs/folder.py)
+  output_subdir: ${oversight_rl.output_subdir:null,${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
   run:
-    dir: outputs/solve/${hydra:runtime.choices.benchmark}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${oversight_rl.unique_folder:outputs/solve/${hydra:runtime.choices.benchmark}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
     dir: outputs/multirun/solve/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

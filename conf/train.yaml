@@ -34,8 +34,10 @@ hydra:
   job:
     chdir: false
   # resume=<run> writes into that run's folder (this attempt's composed config and overrides
-  # go to <run>/.hydra/resume-<date>/; the log appends to <run>/train.log)
-  output_subdir: ${oversight_rl.resume_subdir:${resume},${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
+  # go to <run>/.hydra/resume-<date>/; the log appends to <run>/train.log); a fresh run gets a
+  # folder of its own (<date>_2 if another run started in the same second) and refuses one
+  # that holds another run (oversight_rl/runs/folder.py)
+  output_subdir: ${oversight_rl.output_subdir:${resume},${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
   run:
     dir: ${oversight_rl.resume_folder:${resume},outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:

@@ -12,11 +12,12 @@ Hydra's job, so that Hydra never sees these errors) and the ``main`` of ``compar
   ``HYDRA_FULL_ERROR=1`` they are re-raised with their traceback instead, and inside a
   multirun they are logged and re-raised so that Hydra marks that job failed and runs the
   others;
-* a failure before the run announced its folder (:func:`~oversight_rl.run_folder.announce`)
+* a failure before the run announced its folder (:func:`~oversight_rl.runs.folder.announce`)
   removes the Hydra run folder if it holds nothing but ``.hydra/`` and the log file, so that a
-  refused start leaves no empty folder behind;
-* Ctrl-C exits 130 with one line (the entry point's own handler, e.g. training's, says where it
-  stopped and how to resume) instead of a traceback.
+  refused start leaves no empty folder behind; a failure after it marks the run failed in its
+  ``run_info.json``;
+* Ctrl-C exits 130 and SIGTERM 143 with one line (the entry point's own handler, e.g.
+  training's, says where it stopped and how to resume) instead of a traceback.
 """
 
 from __future__ import annotations
@@ -24,74 +25,30 @@ from __future__ import annotations
 import functools
 import logging
 import os
-import shutil
 import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 from oversight_rl import run_folder
-from oversight_rl.run_folder import InvalidRunError, RunInterrupted
+from oversight_rl.run_folder import InvalidRunError
+from oversight_rl.runs import folder
+from oversight_rl.runs.stop import (
+    STATUS,
+    RunInterrupted,
+    exit_code,
+    signal_of,
+    terminate_like_interrupt,
+)
 
 log = logging.getLogger(__name__)
 
 EXIT_INVALID_RUN = 1
 EXIT_BAD_INPUT = 2
-EXIT_INTERRUPTED = 130
-
-
-def _hydra_dirs() -> tuple[Path, Path] | None:
-    """Hydra's run folder and its output subfolder (``.hydra``) of the current job, if any."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        if not HydraConfig.initialized():
-            return None
-        hc = HydraConfig.get()
-        out = Path(hc.runtime.output_dir)
-        return out, out / (hc.output_subdir or ".hydra")
-    except Exception:  # noqa: BLE001 - no Hydra job, nothing to clean
-        return None
 
 
 def _flush_logs() -> None:
     for handler in logging.getLogger().handlers:
         handler.flush()
-
-
-def remove_startup_leftovers() -> bool:
-    """Remove what Hydra created for a job that failed before its run started.
-
-    A fresh run folder goes if it holds nothing but the Hydra output subfolder and empty log
-    files; a resumed run keeps its folder and loses only this attempt's Hydra subfolder (a
-    subfolder of ``.hydra``). Returns whether anything was removed.
-    """
-    dirs = _hydra_dirs()
-    if dirs is None or run_folder.announced() is not None:
-        return False
-    out, hydra_dir = dirs
-    _flush_logs()
-    if hydra_dir.parent != out and hydra_dir.is_dir():  # a resume's own .hydra/resume-<date>
-        shutil.rmtree(hydra_dir, ignore_errors=True)
-        return True
-    if not out.is_dir():
-        return False
-    for entry in out.iterdir():
-        if entry == hydra_dir:
-            continue
-        if entry.is_file() and entry.suffix == ".log" and entry.stat().st_size == 0:
-            continue
-        return False
-    for handler in logging.getLogger().handlers:  # the log file goes with its folder
-        if isinstance(handler, logging.FileHandler) and Path(handler.baseFilename).parent == out:
-            handler.close()
-    shutil.rmtree(out, ignore_errors=True)
-    cwd = Path.cwd().resolve()
-    parent = out.resolve().parent
-    while parent != cwd and cwd in parent.parents and not any(parent.iterdir()):
-        parent.rmdir()  # outputs/train/<algo> that this run created
-        parent = parent.parent
-    return True
 
 
 def _log_to_files(level: int, message: str) -> None:
@@ -122,7 +79,7 @@ def _fail(err: BaseException, code: int) -> None:
         raise err
     if isinstance(err, FileNotFoundError) and err.filename and str(err.filename) not in message:
         message = f"{message}: {err.filename}"
-    if not remove_startup_leftovers():
+    if not folder.remove_startup_leftovers():
         _log_to_files(logging.ERROR, message)
     sys.stdout.flush()
     print(f"error: {message}", file=sys.stderr, flush=True)
@@ -146,13 +103,15 @@ def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         setup_logging()
-        run_folder.reset_announcement()
+        folder.reset_announcement()
         run_folder.git_commit()  # the source at the command's start is what run_info records
         try:
-            return func(*args, **kwargs)
+            with terminate_like_interrupt():
+                return func(*args, **kwargs)
         except InvalidRunError as err:
             _fail(err, EXIT_INVALID_RUN)
         except (ValueError, FileNotFoundError) as err:
+            folder.record_end("failed", err)
             _fail(err, EXIT_BAD_INPUT)
         except RunInterrupted as err:
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
@@ -160,14 +119,19 @@ def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
             _log_to_files(logging.WARNING, str(err))
             _flush_logs()
             print(str(err), file=sys.stderr, flush=True)
-            raise SystemExit(EXIT_INTERRUPTED) from None
-        except KeyboardInterrupt:
+            raise SystemExit(exit_code(err.signum)) from None
+        except KeyboardInterrupt as err:
             if os.environ.get("HYDRA_FULL_ERROR") == "1":
                 raise
-            remove_startup_leftovers()
-            where = run_folder.announced()
-            line = "interrupted" + (f"; the run folder {where} is incomplete" if where else "")
+            folder.remove_startup_leftovers()
+            signum = signal_of(err)
+            where = folder.announced()
+            folder.record_end(STATUS[signum])
+            line = STATUS[signum] + (f"; the run folder {where} is incomplete" if where else "")
             print(line, file=sys.stderr, flush=True)
-            raise SystemExit(EXIT_INTERRUPTED) from None
+            raise SystemExit(exit_code(signum)) from None
+        except Exception as err:
+            folder.record_end("failed", err)
+            raise
 
     return wrapper

@@ -22,6 +22,7 @@ from pathlib import Path
 from oversight_rl.analysis import report
 from oversight_rl.cli import entry_point
 from oversight_rl.run_folder import read_summary
+from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)
 
@@ -55,6 +56,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/comparison"),
                         help="output folder (default: outputs/comparison)")
     args = parser.parse_args(argv)
+    claim(args.out, "another --out")
     results, paths, trained = collect(args.folders)
     if len(paths) > 1:
         raise SystemExit(f"the runs were evaluated on different numbers of paths: {sorted(paths)}")

@@ -11,58 +11,20 @@ object with ``OmegaConf.to_object``.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.envs.factory import EnvConfig
-
-AUTO = "auto"  # resume=auto: continue, skip or start the run in the job's own folder
-
-
-def resume_folder(resume: str | None, fresh: str) -> str:
-    """Hydra's run folder: a resumed run's own folder (``resume`` is a run folder or one of its
-    checkpoint files), else ``fresh`` (also for ``resume=auto``, which works in the job's
-    folder)."""
-    if not resume or resume == AUTO:
-        return fresh
-    path = Path(resume)
-    if path.suffix == ".pt" and path.parent.name == "checkpoints":
-        path = path.parent.parent
-    return str(path)
-
-
-def resume_subdir(resume: str | None, stamp: str, output_dir: str | None = None) -> str:
-    """Hydra's output subfolder: ``.hydra``, or ``.hydra/resume-<stamp>`` for a resumed run (so
-    that the composed config of the run's start stays as it was). With ``resume=auto``, a run
-    resumes when ``output_dir`` already holds a checkpoint or a finished run."""
-    if resume == AUTO:
-        folder = Path(output_dir or ".")
-        resume = (folder / "checkpoints" / "last.pt").exists() or (
-            folder / "run_info.json").exists()
-    return f".hydra/resume-{stamp}" if resume else ".hydra"
-
-
-def evaluated_name(checkpoint: str | None, policy: str) -> str:
-    """The folder name of an evaluation: ``checkpoint`` for a trained policy, else the policy."""
-    return "checkpoint" if checkpoint else policy
-
-
-RESOLVERS = {
-    "oversight_rl.resume_folder": resume_folder,
-    "oversight_rl.resume_subdir": resume_subdir,
-    "oversight_rl.evaluated_name": evaluated_name,
-}
+from oversight_rl.runs.folder import RESOLVERS
 
 
 def register_configs() -> None:
     """Register the schemas of every group of ``train``, ``evaluate`` and ``solve``, and the
-    resolvers their run folders use."""
+    resolvers their run folders use (:mod:`oversight_rl.runs.folder`)."""
     for name, resolver in RESOLVERS.items():
         if not OmegaConf.has_resolver(name):
-            OmegaConf.register_new_resolver(name, resolver)
+            OmegaConf.register_new_resolver(name, resolver, use_cache=True)  # one folder a run
     from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
     from oversight_rl.training.config import training_schemas
 

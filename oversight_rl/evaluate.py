@@ -5,8 +5,9 @@
     python -m oversight_rl.evaluate --multirun policy=constant env.params.excitation_scale=0.5,1,1.5
     python -m oversight_rl.evaluate checkpoint=outputs/train/hawkes_ppo/<date>   # a trained policy
 
-The run folder (Hydra's output directory) receives ``summary.json`` (per start), ``table.md``
-and ``run_info.json`` (seed, versions, commit, wall time); ``.hydra/`` holds the composed config.
+The run folder (Hydra's output directory, a new one for each run) receives ``summary.json``
+(what ran, then each start), ``table.md`` and ``run_info.json`` (method, seed, versions, commit,
+wall time); ``.hydra/`` holds the composed config.
 """
 
 from __future__ import annotations
@@ -22,18 +23,13 @@ from omegaconf import DictConfig
 
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.stats import format_table
+from oversight_rl.analysis.study import configuration_label
 from oversight_rl.checks import structured
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
-from oversight_rl.run_folder import (
-    announce,
-    fail_if_invalid,
-    run_metadata,
-    status_line,
-    write_json,
-    write_summary,
-)
+from oversight_rl.runs.finish import finish
+from oversight_rl.runs.folder import announce, claim
 from oversight_rl.threads import use_threads
 
 register_configs()
@@ -41,7 +37,9 @@ log = logging.getLogger(__name__)
 
 
 def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
-    """Evaluate the configured policy and write the run folder; returns the summary."""
+    """Evaluate the configured policy and write the run folder (refused if it holds another
+    run); returns the summary."""
+    claim(run_dir)
     settings: EvalConfig = structured(EvalConfig, cfg.eval, "eval")
     spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
     use_threads(cfg.get("threads"), cfg.get("kernel_threads"))
@@ -67,12 +65,10 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     log.info("%r: %d common-noise paths per start, seed %d\n%s", policy, settings.paths,
              settings.seed, format_table({s: v for s, v in summary.items()}))
     run_dir.mkdir(parents=True, exist_ok=True)
-    status = write_summary(run_dir, summary, settings.max_invalid_fraction)
-    (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
-    write_json(run_dir / "run_info.json",
-               run_metadata(settings.seed, wall_time_s=wall, status=status))
-    log.info("wrote %s (%.1f s)", run_dir / "summary.json", wall)
-    fail_if_invalid(run_dir, status)
+    # "method" labels the run in a comparison (python -m oversight_rl.compare)
+    finish(run_dir, summary, settings.max_invalid_fraction, table, seed=settings.seed,
+           method=getattr(policy, "name", None) or repr(policy),
+           configuration=configuration_label(spec.params), wall_time_s=wall)
     return summary
 
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
-import logging
 import math
 import os
 import platform
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -30,6 +30,9 @@ def _plain(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+SUMMARY_HEAD = ("status", "method", "configuration", "commit")  # summary.json's first keys
 
 
 class InvalidRunError(RuntimeError):
@@ -64,21 +67,16 @@ def status_line(status: dict) -> str:
 
 
 def write_summary(
-    run_dir: Path,
-    summary: dict[str, dict],
-    max_invalid_fraction: float,
-    configuration: str | None = None,
+    run_dir: Path, summary: dict[str, dict], max_invalid_fraction: float, **about: str | None
 ) -> dict:
-    """Judge the run (:func:`run_status`) and write ``summary.json``: the status (and the
-    sensitivity configuration, if given) at the top, then the statistics of each start.
+    """Judge the run (:func:`run_status`) and write ``summary.json``: the status and what ran
+    (``about``: method, configuration, commit) at the top, then the statistics of each start.
 
     Returns:
         The status; pass it to :func:`fail_if_invalid` once the run's other files are written.
     """
     status = run_status(summary, max_invalid_fraction)
-    head = {"status": status} if configuration is None else {
-        "status": status, "configuration": configuration}
-    write_json(Path(run_dir) / "summary.json", {**head, **summary})
+    write_json(Path(run_dir) / "summary.json", {"status": status, **about, **summary})
     return status
 
 
@@ -99,7 +97,8 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
         raise ValueError(f"{what}: {folder} has no summary.json (not a finished run folder)")
     data = json.loads(path.read_text())
     status = data.pop("status", None)
-    data.pop("configuration", None)
+    for key in SUMMARY_HEAD[1:]:
+        data.pop(key, None)
     if status is None:
         raise ValueError(f"{what}: {path} has no run status (written by an older version)")
     if not status["valid"] and not allow_invalid:
@@ -146,11 +145,16 @@ def machine() -> dict:
             "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}
 
 
-def run_metadata(seed: int, **extra) -> dict:
+def command_line() -> str:
+    """The command as typed (interpreter, ``-m module`` and arguments), shell-quoted."""
+    return shlex.join(getattr(sys, "orig_argv", sys.argv))
+
+
+def run_metadata(seed: int | None, **extra) -> dict:
     """Seed, versions, commit, command line and machine of the current run."""
     return {
         "seed": seed,
-        "command": " ".join(sys.argv),
+        "command": command_line(),
         "commit": git_commit(),
         "versions": {
             "oversight_rl": oversight_rl.__version__,
@@ -163,32 +167,3 @@ def run_metadata(seed: int, **extra) -> dict:
         "machine": machine(),
         **extra,
     }
-
-
-class RunInterrupted(KeyboardInterrupt):
-    """Ctrl-C, after the run recorded where it stopped; the message is the one line to show."""
-
-
-log = logging.getLogger(__name__)
-_announced: list[Path] = []
-
-
-def announce(run_dir: Path | str, what: str) -> Path:
-    """Log where the run writes, once its settings are validated (its start).
-
-    A failure before this call is a start-up failure: the command line removes the empty run
-    folder Hydra created (:func:`oversight_rl.cli.remove_startup_leftovers`).
-    """
-    run_dir = Path(run_dir)
-    _announced[:] = [run_dir]
-    log.info("%s: writing to the run folder %s", what, run_dir)
-    return run_dir
-
-
-def announced() -> Path | None:
-    """The run folder announced by the current run, None before :func:`announce`."""
-    return _announced[0] if _announced else None
-
-
-def reset_announcement() -> None:
-    _announced.clear()

@@ -33,6 +33,7 @@ from omegaconf import DictConfig
 
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.stats import format_table
+from oversight_rl.analysis.study import configuration_label
 from oversight_rl.checks import structured
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
@@ -50,14 +51,9 @@ from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
 from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
 from oversight_rl.physics.regimes import STARTS
-from oversight_rl.run_folder import (
-    announce,
-    fail_if_invalid,
-    run_metadata,
-    status_line,
-    write_json,
-    write_summary,
-)
+from oversight_rl.run_folder import command_line, write_json
+from oversight_rl.runs.finish import finish
+from oversight_rl.runs.folder import announce, claim
 from oversight_rl.threads import use_threads
 
 register_configs()
@@ -95,11 +91,13 @@ def _write_csv(path: Path, rows: list[dict]) -> None:
 
 
 def solve(cfg: DictConfig, run_dir: Path) -> dict:
-    """Solve the configured benchmark, evaluate it and write the run folder.
+    """Solve the configured benchmark, evaluate it and write the run folder (refused if it
+    holds another run).
 
     Returns:
         The content of ``benchmark.json``.
     """
+    claim(run_dir)
     eval_settings = structured(EvalConfig, cfg.eval, "eval")
     bench = structured(BenchmarkConfig, cfg.benchmark, "benchmark")
     scfg = structured(SolveConfig, cfg.solve, "solve")  # a dgm.train.TrainConfig too
@@ -168,19 +166,15 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     _write_csv(run_dir / "training_curve.csv", result.curve)
     _write_csv(run_dir / "dev.csv", result.dev)
     write_json(run_dir / "residual_audit.json", audit)
-    status = write_summary(run_dir, summary, eval_settings.max_invalid_fraction)
     label = LABELS[bench.name]
     table = format_table({f"{label} / {s}": v for s, v in summary.items()}, markdown=True)
-    (run_dir / "table.md").write_text(f"{status_line(status)}\n\n{table}\n")
-    # "method" labels the run in the training report's comparison (train report.compare=[...])
-    info = run_metadata(int(cfg.eval.seed), wall_time_s=wall, train_seed=scfg.seed,
-                        method=label, benchmark=bench.name, status=status)
-    report["command"] = info["command"]
+    report["command"] = command_line()
     write_json(run_dir / "benchmark.json", report)
-    write_json(run_dir / "run_info.json", info)
     _print_report(report)
-    log.info("wrote %s (%.1f s)", run_dir, wall)
-    fail_if_invalid(run_dir, status)
+    # "method" labels the run in the training report's comparison (train report.compare=[...])
+    finish(run_dir, summary, eval_settings.max_invalid_fraction, table, seed=int(cfg.eval.seed),
+           method=label, configuration=configuration_label(params), wall_time_s=wall,
+           train_seed=scfg.seed, benchmark=bench.name)
     return report
 
 

@@ -22,6 +22,7 @@ from pathlib import Path
 from oversight_rl.analysis.study import load_study
 from oversight_rl.analysis.study_report import write_study
 from oversight_rl.cli import entry_point
+from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +42,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="tables only")
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else args.folder / "study"
+    claim(out, "another --out")
     study = load_study(args.folder, expect=args.expect)
     written = write_study(study, out, figures=args.figures)
     log.info("%s", written["table.md"].read_text())

@@ -7,8 +7,9 @@
     python -m oversight_rl.train resume=outputs/train/hawkes_ppo/<date>   # continue a run
 
 The run folder is Hydra's output directory (or the resumed run's folder); what it receives is
-listed in :mod:`oversight_rl.training.run`. Ctrl-C stops with one line saying where and how to
-resume (exit code 130); see :mod:`oversight_rl.cli` for errors.
+listed in :mod:`oversight_rl.runs.train`. Ctrl-C (exit code 130) and SIGTERM (143) stop at the
+end of the round with one line saying where and how to resume; see :mod:`oversight_rl.cli` for
+errors.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from omegaconf import DictConfig
 
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
-from oversight_rl.training.run import train
+from oversight_rl.runs.train import train
 
 register_configs()
 

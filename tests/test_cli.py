@@ -149,7 +149,7 @@ def test_ctrl_c_during_training_prints_one_line_and_records_the_interruption(tmp
 
 # ------------------------------------------------------------------------- resume (item 9)
 def test_resume_writes_into_its_run_folder_and_leaves_no_new_folder(tmp_path):
-    from oversight_rl.training.run import train
+    from oversight_rl.runs.train import train
 
     run = tmp_path / "run"
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
@@ -174,7 +174,7 @@ def test_resume_writes_into_its_run_folder_and_leaves_no_new_folder(tmp_path):
 
 
 def test_resume_warns_only_about_overrides_that_differ():
-    from oversight_rl.training.run import resume_conflicts
+    from oversight_rl.runs.resume import resume_conflicts
 
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         saved = OmegaConf.to_container(

@@ -128,7 +128,8 @@ def test_compare_assembles_the_method_comparison(tmp_path):
                  tmp_path / policy)
     compare([str(tmp_path / "pure_ai"), str(tmp_path / "constant"), "--out", str(tmp_path / "c")])
     table = (tmp_path / "c" / "table.md").read_text()
-    assert "| pure_ai |" in table and "| constant |" in table
+    # labelled by the method each run records (run_info.json), not by its folder
+    assert "| PureAIPolicy() |" in table and "| ConstantPolicy(action=0.5, " in table
     assert (tmp_path / "c" / "method_comparison.png").stat().st_size > 0
     assert not (tmp_path / "c" / "development_curves.png").exists()  # no training run
     evaluate(_compose(["policy=constant", "eval.paths=8", "eval.progress=false"]), tmp_path / "few")

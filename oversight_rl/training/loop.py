@@ -15,10 +15,10 @@ transitions, rate, the latest development value and an ETA (:func:`eta_seconds`)
 the remaining rounds, the remaining development evaluations and the final evaluation; metrics
 go to the run's logger under ``train/``, ``eval/`` and ``time/``.
 
-Ctrl-C during training (an :class:`InterruptGuard` installed by the caller) lets the current
-round finish, runs what is due after it (development evaluation, checkpoint), writes
-``last.pt`` there and stops with ``TrainResult.interrupted``: a resumable point. A second Ctrl-C,
-or one during a development evaluation that no earlier Ctrl-C made necessary, raises
+Ctrl-C or SIGTERM during training (an :class:`InterruptGuard` installed by the caller) lets the
+current round finish, runs what is due after it (development evaluation, checkpoint), writes
+``last.pt`` there and stops with ``TrainResult.interrupted``: a resumable point. A second
+signal, or one during a development evaluation that no earlier signal made necessary, raises
 ``KeyboardInterrupt`` at once; the run then resumes from its last checkpoint.
 """
 
@@ -104,32 +104,39 @@ def eta_seconds(
 
 
 class InterruptGuard:
-    """SIGINT handling for the training loop (a context manager; a no-op off the main thread).
+    """Ctrl-C (SIGINT) and SIGTERM handling for the training loop (a context manager; a no-op
+    off the main thread).
 
-    While ``deferring``, the first Ctrl-C only sets ``requested`` (the loop stops at its next
-    resumable point); otherwise, and at the second Ctrl-C, it raises ``KeyboardInterrupt``.
+    While ``deferring``, the first signal only sets ``requested`` (the loop stops at its next
+    resumable point); otherwise, and at a second signal, it raises ``KeyboardInterrupt``.
+    ``signum`` is the latest signal received (None before any).
     """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
     def __init__(self) -> None:
         self.requested = False
         self.deferring = False
-        self._previous = None
+        self.signum: signal.Signals | None = None
+        self._previous: dict = {}
 
     def __enter__(self):
         if threading.current_thread() is threading.main_thread():
-            self._previous = signal.signal(signal.SIGINT, self._handle)
+            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        for signum, handler in self._previous.items():
+            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
+        self._previous = {}
         self.deferring = False
 
     def _handle(self, signum, frame) -> None:
+        self.signum = signal.Signals(signum)
         if self.deferring and not self.requested:
             self.requested = True
-            log.info("Ctrl-C: stopping at the end of this round (Ctrl-C again to stop now)")
+            name = "Ctrl-C" if signum == signal.SIGINT else self.signum.name
+            log.info("%s: stopping at the end of this round (%s again to stop now)", name, name)
             return
         raise KeyboardInterrupt
 

@@ -1,0 +1,59 @@
+"""The end every command shares: ``summary.json`` (status and what ran first), ``table.md``
+(its status line under an optional title), ``run_info.json`` (finished), then exit 1 if the run
+is invalid."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from oversight_rl.run_folder import (
+    fail_if_invalid,
+    git_commit,
+    run_metadata,
+    status_line,
+    write_json,
+    write_summary,
+)
+
+log = logging.getLogger(__name__)
+
+
+def finish(
+    run_dir: Path,
+    summary: dict[str, dict],
+    max_invalid_fraction: float,
+    table: str,
+    *,
+    seed: int,
+    method: str,
+    configuration: str,
+    title: str | None = None,
+    **info,
+) -> dict:
+    """Write the run's results and its record; returns the run's status.
+
+    Args:
+        run_dir: the run folder.
+        summary: the evaluator's summary (per start).
+        max_invalid_fraction: ``eval.max_invalid_fraction``.
+        table: the body of ``table.md``.
+        seed: the seed ``run_info.json`` records.
+        method: what ran (``Hawkes-PPO``, ``Oracle``, ``PureAIPolicy()``).
+        configuration: the sensitivity configuration of its parameters.
+        title: the first line of ``table.md``, if any.
+        info: further fields of ``run_info.json`` (``wall_time_s`` is logged).
+
+    Raises:
+        InvalidRunError: for an invalid run, once everything is written.
+    """
+    status = write_summary(run_dir, summary, max_invalid_fraction, method=method,
+                           configuration=configuration, commit=git_commit())
+    head = [title, ""] if title else []
+    (run_dir / "table.md").write_text("\n".join([*head, status_line(status), "", table, ""]))
+    write_json(run_dir / "run_info.json",
+               run_metadata(seed, status="finished", run_status=status, method=method,
+                            configuration=configuration, **info))
+    log.info("wrote %s (%.1f s)", run_dir / "summary.json", info.get("wall_time_s", 0.0))
+    fail_if_invalid(run_dir, status)
+    return status
