@@ -98,7 +98,8 @@ def test_evaluate_writes_its_messages_to_its_log_file(tmp_path):
 
 
 # ------------------------------------------------------------------- folder names (item 10)
-def test_evaluate_folder_is_named_after_the_checkpoint():
+def test_evaluate_folder_is_named_after_the_checkpoint(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # resolving the run folder creates it (runs.folder)
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         for overrides, name in ((["checkpoint=outputs/reports/hawkes_ppo/best.pt"], "checkpoint"),
                                 (["policy=constant"], "constant")):

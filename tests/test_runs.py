@@ -26,6 +26,7 @@ from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.evaluate import evaluate
 from oversight_rl.runs.folder import announce, unique_folder
+from oversight_rl.runs.stop import exit_code, signal_of, terminate_like_interrupt
 from oversight_rl.runs.train import train
 from oversight_rl.training.checkpoint import load_checkpoint
 
@@ -154,6 +155,14 @@ def test_a_failure_after_the_start_marks_the_run_failed(tmp_path, capsys):
     info = json.loads((tmp_path / "run_info.json").read_text())
     assert info["status"] == "failed" and "broken after the start" in info["error"]
     assert "error: broken after the start" in capsys.readouterr().err
+
+
+def test_sigterm_outside_training_stops_like_ctrl_c():
+    with pytest.raises(KeyboardInterrupt) as stop, terminate_like_interrupt():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+    assert signal_of(stop.value) == signal.SIGTERM and exit_code(signal.SIGTERM) == 143
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # restored
 
 
 def test_resume_of_a_missing_folder_is_an_error_and_creates_nothing(tmp_path):
