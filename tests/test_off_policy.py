@@ -24,8 +24,10 @@ from tensordict import TensorDict
 from torch.nn.functional import softplus
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from oversight_rl.algorithms import LEARNERS as REGISTRY
 from oversight_rl.algorithms import make_learner
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig, noise_std
+from oversight_rl.algorithms.off_policy import REPLAY_KEYS
 from oversight_rl.algorithms.sac import SAC, SACConfig
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.training.checkpoint import load_checkpoint, save_checkpoint
@@ -34,7 +36,11 @@ HIGH = (1.0, 1.0, 4.0)
 OBS = 46
 MODEL = ModelConfig(hidden=[8, 8])
 SMALL = {"minibatch_size": 8, "buffer_size": 64, "warmup_steps": 1}
-LEARNERS = {"sac": (SAC, SACConfig), "ddpg": (DDPG, DDPGConfig)}
+# every learner of the registry with a replay of single transitions (SAC, DDPG), found there
+LEARNERS = {
+    name: entry for name, entry in REGISTRY.items()
+    if not entry[1].on_policy and entry[1].replay_keys == REPLAY_KEYS
+}
 KS_P = 6e-5  # the false-alarm rate of one Z_TEST check (seed 0 gives p = 5e-4 for v_0: chance)
 TOL = {"rtol": 1e-5, "atol": 1e-5}  # float32 networks on O(1) values, other row counts
 # rows of the hand batch: regime changes inside rows 1, 3, 4, 6; terminal rows 2 and 6
@@ -48,7 +54,7 @@ DONE = (0, 0, 1, 0, 0, 1, 1, 0)
 # ---------------------------------------------------------------------------------- helpers
 def _learner(name: str, seed: int = 0, **overrides):
     """A tiny SAC or DDPG (``SMALL`` settings unless overridden), built after ``manual_seed``."""
-    cls, config = LEARNERS[name]
+    config, cls = LEARNERS[name]
     torch.manual_seed(seed)
     return cls(config(**{**SMALL, **overrides}), MODEL, OBS, HIGH)
 
@@ -126,20 +132,19 @@ def _perturb(params, scale: float, seed: int) -> None:
 
 
 def _trained(learner):
-    """The trained parameter TensorDicts: actor first, then the critic (SAC: both twins)."""
-    loss = learner.loss
-    critic = loss.qvalue_network_params if isinstance(learner, SAC) else loss.value_network_params
-    return {"actor": loss.actor_network_params, "critic": critic}
+    """The trained parameter TensorDicts of the loss (actor, critic; SAC: both twins)."""
+    return {
+        name: params for name, params in learner.loss.named_children()
+        if name.endswith("_network_params") and not name.startswith("target_")
+    }
 
 
 def _targets(learner):
-    """``(online, target)`` parameter pairs of the Polyak targets (SAC: the twin critics)."""
-    loss = learner.loss
-    if isinstance(learner, SAC):
-        return [(loss.qvalue_network_params, loss.target_qvalue_network_params)]
+    """``(online, target)`` parameter pairs of the loss's Polyak targets."""
+    children = dict(learner.loss.named_children())
     return [
-        (loss.actor_network_params, loss.target_actor_network_params),
-        (loss.value_network_params, loss.target_value_network_params),
+        (children[name.removeprefix("target_")], params) for name, params in children.items()
+        if name.startswith("target_")
     ]
 
 
@@ -457,15 +462,15 @@ def test_warmup_and_update_to_data_ratio(name):
     replay grows by 4 per round up to 12 and then keeps the newest 12 transitions, with the
     training reward ``reward / 50``."""
     learner = _learner(name, warmup_steps=3, updates_per_step=2, buffer_size=12, minibatch_size=4)
-    loss_key = "loss_qvalue" if name == "sac" else "loss_value"
-    explore = "sample" if name == "sac" else "noise"
+    explore = learner.exploration(0, 1000)[0]
     rollouts = [_rollout(k, 4) for k in range(5)]
     for k, rollout in enumerate(rollouts):
         learner.before_collect(4 * k, 1000)
         assert learner.collection_policy.mode == ("uniform" if k < 3 else explore), k
         metrics = learner.update(rollout.clone(), 4 * k)
         assert learner.updates == 2 * max(0, k - 2), k
-        assert ("loss_actor" in metrics) == (loss_key in metrics) == (k >= 3), (k, metrics)
+        critic_losses = [key for key in metrics if key.startswith("loss_") and key != "loss_actor"]
+        assert ("loss_actor" in metrics) == bool(critic_losses) == (k >= 3), (k, metrics)
         assert metrics["replay_size"] == len(learner.buffer) == min(4 * (k + 1), 12)
         if k >= 3:
             assert metrics["updates"] == 2
@@ -550,7 +555,7 @@ def test_state_round_trip_resumes_exactly(name, tmp_path):
 
         assert torch.equal(_deterministic_controls(resumed, td), expected)
         assert (resumed.vector_steps, resumed.updates) == (first.vector_steps, first.updates)
-        if name == "sac":
+        if hasattr(first, "alpha"):  # SAC's temperature
             assert resumed.alpha == first.alpha
         assert bool((first.buffer[:] == resumed.buffer[:]).all())
         torch.manual_seed(100)
@@ -600,7 +605,7 @@ def test_policy_state_holds_the_actor_and_reproduces_deployment(name, tmp_path):
     assert not torch.equal(before, expected)
     assert torch.equal(fresh.deploy_policy()(td.clone())["action"], expected)
     assert (len(fresh.buffer), fresh.updates, fresh.vector_steps) == (0, 0, 0)
-    if name == "sac":
+    if isinstance(trained, SAC):
         with torch.no_grad():
             loc = trained.actor.module[0](td.clone())["loc"]
         torch.testing.assert_close(expected, torch.tensor(HIGH) * (1 + torch.tanh(loc)) / 2)

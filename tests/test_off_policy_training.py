@@ -9,11 +9,14 @@ contents, sampler state, targets, temperature, optimisers, RNG, metrics).
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import torch
 from hydra import compose, initialize_config_module
 
+from oversight_rl import conf
+from oversight_rl.algorithms import CTDDPG, LEARNERS
 from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvSpec
@@ -45,19 +48,35 @@ TINY = [
     "report.benchmarks=[]",
     "threads=1",
 ]
-ALGOS = {
-    "hawkes_sac": "Hawkes-SAC",
-    "sac": "SAC",
-    "hawkes_ddpg": "Hawkes-DDPG",
-    "ddpg": "DDPG",
-    "hawkes_ct_ddpg": "Hawkes-CT-DDPG",
-    "ct_ddpg": "CT-DDPG",
-}
+
+
+def _compose(overrides):
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        return compose(config_name="train", overrides=overrides)
+
+
+def _off_policy_algos() -> dict[str, tuple[str, bool]]:
+    """Every algo choice (conf/algo/*.yaml) whose learner keeps a replay: name -> (label,
+    filters), read from the configs, so that a new algo or learner is covered unlisted."""
+    out = {}
+    for path in sorted((Path(conf.__file__).parent / "algo").glob("*.yaml")):
+        algo = _compose([f"algo={path.stem}"]).algo
+        if not LEARNERS[algo.learner][1].on_policy:
+            out[path.stem] = (algo.label, bool(algo.filters))
+    return out
+
+
+ALGOS = _off_policy_algos()
+# one algo choice per off-policy learner
+ONE_PER_LEARNER = list({
+    _compose([f"algo={a}"]).algo.learner: a for a in sorted(ALGOS, key=lambda a: ALGOS[a][1])
+}.values())
 
 
 def _algo(algo):
-    """The algo choice, with CT-DDPG's segments shortened to fit the 8-step warm-up."""
-    segments = ["algo.segment_min=2", "algo.segment_max=6"] if "ct_ddpg" in algo else []
+    """The algo choice, with segment replays (CT-DDPG) shortened to fit the 8-step warm-up."""
+    learner = LEARNERS[_compose([f"algo={algo}"]).algo.learner][1]
+    segments = ["algo.segment_min=2", "algo.segment_max=6"] if learner is CTDDPG else []
     return [f"algo={algo}", *segments]
 
 
@@ -66,11 +85,6 @@ def _restore_threads():
     threads = torch.get_num_threads()
     yield
     torch.set_num_threads(threads)
-
-
-def _compose(overrides):
-    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
-        return compose(config_name="train", overrides=overrides)
 
 
 @pytest.mark.parametrize("algo", list(ALGOS))
@@ -85,8 +99,9 @@ def test_smoke_training_selects_evaluates_and_reports(tmp_path, algo):
     assert info["learner_state"]["updates"] == 2 * (48 - 8)
     assert info["learner_state"]["replay_size"] == 512  # full (CT-DDPG: 32 steps of 16 paths)
     table = (run / "table.md").read_text()
-    assert f"| {ALGOS[algo]} |" in table and "Learner at the end of training" in table
-    if "sac" in algo:
+    label, filters = ALGOS[algo]
+    assert f"| {label} |" in table and "Learner at the end of training" in table
+    if "alpha" in info["learner_state"]:  # SAC's learned temperature
         alpha = info["learner_state"]["alpha"]
         assert 1e-5 <= alpha <= 0.2 and alpha != pytest.approx(0.01, abs=1e-9)  # learned
     best = load_checkpoint(run / "checkpoints" / "best.pt")
@@ -94,7 +109,7 @@ def test_smoke_training_selects_evaluates_and_reports(tmp_path, algo):
     assert best["selected"]["transitions"] == info["best_transitions"]
     assert (run / "checkpoints" / "best.pt").stat().st_size < 2_000_000
     policy = load_policy(run)
-    assert policy.filters is algo.startswith("hawkes_") and repr(policy) == ALGOS[algo]
+    assert policy.filters is filters and repr(policy) == label
     cfg = best["config"]
     records = Evaluator(
         EnvSpec(ModelParams(horizon=0.8)), paths=16, seed=cfg["eval"]["seed"],
@@ -124,7 +139,7 @@ def _tensors_equal(a, b, where=""):
         assert a == b, where
 
 
-@pytest.mark.parametrize("algo", ["hawkes_sac", "ddpg", "hawkes_ct_ddpg"])
+@pytest.mark.parametrize("algo", ONE_PER_LEARNER)
 def test_a_stopped_and_resumed_run_equals_an_uninterrupted_one(tmp_path, algo):
     """Stop after 20 vector steps (past the warm-up, past a replay wrap-around of the writer
     only later), resume: the final learner state (networks, targets, temperature, optimisers,
