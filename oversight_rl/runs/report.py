@@ -3,13 +3,15 @@ common-noise paths, the other runs it is compared with, its tables and figures."
 
 from __future__ import annotations
 
-import importlib
 import json
 import logging
 from dataclasses import dataclass
+from importlib.resources import files
 from pathlib import Path
 
 import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 from oversight_rl.analysis import report
 from oversight_rl.analysis.evaluator import Evaluator
@@ -30,6 +32,12 @@ class FinalReport:
     summary: dict[str, dict]
     title: str
     table: str
+
+
+def benchmark_policy(name: str):
+    """The policy ``python -m oversight_rl.evaluate policy=<name>`` evaluates (its yaml in
+    ``conf/policy/``, instantiated by Hydra)."""
+    return instantiate(OmegaConf.load(files("oversight_rl.conf") / "policy" / f"{name}.yaml"))
 
 
 def _learner_line(state: dict[str, float]) -> str:
@@ -62,11 +70,9 @@ def final_report(
     results = {policy.name: summary}
     benchmarks = {}
     for name in settings.report.benchmarks:
-        label, target = BENCHMARKS[name]
-        module, _, cls = target.rpartition(".")
-        bench = getattr(importlib.import_module(module), cls)()
+        bench = benchmark_policy(name)
         bench_eval = Evaluator(spec, filters=True, **common)
-        benchmarks[label] = bench_eval.summarise(bench_eval.run(bench))
+        benchmarks[BENCHMARKS[name]] = bench_eval.summarise(bench_eval.run(bench))
     write_json(run_dir / "benchmarks.json", benchmarks)
     results.update(benchmarks)
     for other in settings.report.compare:

@@ -71,7 +71,7 @@ class TrainEvalConfig(EvalConfig):
             )
 
 
-BENCHMARKS = {"pure_ai": ("Pure AI", "oversight_rl.analysis.baselines.PureAIPolicy")}
+BENCHMARKS = {"pure_ai": "Pure AI"}  # conf/policy/<name>.yaml: its label in the report
 
 
 @dataclass
@@ -79,7 +79,7 @@ class ReportConfig:
     """What the run's report holds besides the learned policy's results.
 
     ``benchmarks``: benchmark policies evaluated on the final-evaluation paths (names of
-    :data:`BENCHMARKS`); ``compare``: other run folders whose ``summary.json`` joins the method
+    :data:`BENCHMARKS`, the ``policy`` options of ``evaluate``); ``compare``: other run folders whose ``summary.json`` joins the method
     comparison; ``path_start`` and ``path_candidates``: the illustrative path is the first of
     that many final-evaluation paths from that start on which the policy switches (path 0 if none).
     """
