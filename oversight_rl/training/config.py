@@ -79,9 +79,10 @@ class ReportConfig:
     """What the run's report holds besides the learned policy's results.
 
     ``benchmarks``: benchmark policies evaluated on the final-evaluation paths (names of
-    :data:`BENCHMARKS`, the ``policy`` options of ``evaluate``); ``compare``: other run folders whose ``summary.json`` joins the method
-    comparison; ``path_start`` and ``path_candidates``: the illustrative path is the first of
-    that many final-evaluation paths from that start on which the policy switches (path 0 if none).
+    :data:`BENCHMARKS`, the ``policy`` options of ``evaluate``); ``compare``: other run
+    folders whose ``summary.json`` joins the method comparison; ``path_start`` and
+    ``path_candidates``: the illustrative path is the first of that many final-evaluation paths
+    from that start on which the policy switches (path 0 if none).
     """
 
     figures: bool = True
