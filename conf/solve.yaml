@@ -7,6 +7,20 @@ defaults:
   - _self_
 
 hydra:
+  help:  # --help lists this command's groups and options only (not the internal schemas)
+    template: |
+      ${hydra.help.header}
+      == Configuration groups ==
+      Compose your configuration from those groups (group=option)
+
+      ${oversight_rl.config_groups:}
+
+      == Config ==
+      Override anything in the config (foo.bar=value); a key that no schema knows is an error
+
+      $CONFIG
+
+      ${hydra.help.footer}
   job:
     chdir: false
   # a folder of its own (<date>_2 if another run started in the same second); one that holds

@@ -31,6 +31,20 @@ kernel_threads: null            # threads of the compiled microsteps (env.micros
                                 # null: as torch; README, "Threads")
 
 hydra:
+  help:  # --help lists this command's groups and options only (not the internal schemas)
+    template: |
+      ${hydra.help.header}
+      == Configuration groups ==
+      Compose your configuration from those groups (group=option)
+
+      ${oversight_rl.config_groups:}
+
+      == Config ==
+      Override anything in the config (foo.bar=value); a key that no schema knows is an error
+
+      $CONFIG
+
+      ${hydra.help.footer}
   job:
     chdir: false
   # resume=<run> writes into that run's folder (this attempt's composed config and overrides

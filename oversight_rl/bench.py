@@ -51,9 +51,11 @@ from torchrl.envs.transforms import Transform
 from oversight_rl import run_folder
 from oversight_rl.analysis.baselines import PureAIPolicy
 from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.checks import check_range, check_seed, check_writable
 from oversight_rl.cli import entry_point
 from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
+from oversight_rl.envs.resources import check_memory
 from oversight_rl.physics import compiled
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
@@ -401,10 +403,14 @@ def bench_sim(args: argparse.Namespace) -> dict:
     params = ModelParams()
     dtype = DTYPES[args.dtype]
     full = params.decisions_per_episode
-    if not 1 <= args.decisions <= full:
-        raise SystemExit(f"--decisions must be in [1, {full}], got {args.decisions}")
-    if args.repeats < 1 or args.warmup < 0 or args.profile_decisions < 1:
-        raise SystemExit("--repeats and --profile-decisions must be >= 1, --warmup >= 0")
+    check_range("--decisions", args.decisions, 1, full, integer=True)
+    for name, low in (("repeats", 1), ("profile_decisions", 1), ("warmup", 0)):
+        check_range(f"--{name.replace('_', '-')}", getattr(args, name), low, integer=True)
+    for batch in args.batch:
+        check_range("--batch", batch, 1, integer=True)
+        check_memory(params, batch, "--batch")
+    check_seed("--seed", args.seed)
+    check_writable("--json", args.json)  # before the benchmark, not after it
     use_threads(args.threads, args.kernel_threads)
     if "compiled" in args.microstep:
         compiled._kernel()  # numba loaded: the recorded kernel threads are those it uses

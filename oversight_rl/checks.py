@@ -8,12 +8,19 @@ OmegaConf's job (structured configs).
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
+import os
+import typing
 from collections.abc import Mapping
+from pathlib import Path
 from typing import TypeVar
 
 from omegaconf import OmegaConf
 
 T = TypeVar("T")
+
+SEED_MAX = 2**32 - 1  # the seeds the noise streams' hash tells apart (physics/noise.py)
 
 
 def structured(schema: type[T], values: Mapping | T | None, group: str = "") -> T:
@@ -38,16 +45,34 @@ def structured(schema: type[T], values: Mapping | T | None, group: str = "") -> 
         return values
     node = OmegaConf.structured(schema)
     if values is not None:
-        unknown = [k for k in values if k not in node]
-        if unknown:
-            names = ", ".join(f.name for f in dataclasses.fields(schema))
-            where = f"{group}." if group else ""
-            raise ValueError(
-                f"{where}{unknown[0]} is not a setting of {group or schema.__name__}; "
-                f"allowed: {names}"
-            )
+        check_keys(schema, values, group)
         node = OmegaConf.merge(node, values)
     return OmegaConf.to_object(node)
+
+
+def check_keys(schema: type, values: Mapping, group: str = "") -> None:
+    """Raise ``ValueError`` naming the first key of ``values`` (at any depth of nested config
+    dataclasses) that ``schema`` does not know.
+
+    Examples:
+        >>> from oversight_rl.envs.factory import EnvConfig
+        >>> check_keys(EnvConfig, {"params": {"excitaton_scale": 1.5}}, "env")
+        Traceback (most recent call last):
+        ...
+        ValueError: env.params.excitaton_scale is not a setting of env.params; allowed: horizon, ...
+    """
+    known = {f.name: f for f in dataclasses.fields(schema)}
+    hints = typing.get_type_hints(schema)
+    where = f"{group}." if group else ""
+    for key in values:
+        if key not in known:
+            names = ", ".join(known)
+            raise ValueError(
+                f"{where}{key} is not a setting of {group or schema.__name__}; allowed: {names}"
+            )
+        sub, inner = values[key], hints.get(key)
+        if isinstance(sub, Mapping) and dataclasses.is_dataclass(inner):
+            check_keys(inner, sub, f"{where}{key}")
 
 
 def check_range(
@@ -72,6 +97,7 @@ def check_range(
         ValueError: collector.envs=2.5 is out of range; allowed: integers in [2, inf)
     """
     ok = isinstance(value, int if integer else (int, float)) and not isinstance(value, bool)
+    ok = ok and (integer or math.isfinite(value))  # inf and nan are never a setting
     if ok and low is not None:
         ok = value > low if low_open else value >= low
     if ok and high is not None:
@@ -83,3 +109,38 @@ def check_range(
         hi = "inf" if high is None else high
         kind = "integers in " if integer else ""
         raise ValueError(f"{name}={value!r} is out of range; allowed: {kind}{left}{lo}, {hi}{right}")
+
+
+def check_seed(name: str, value) -> int:
+    """A seed of the noise streams as an ``int``, or ``ValueError`` naming the 32-bit range
+    that they hash (a larger seed would share its paths with a smaller one).
+
+    Examples:
+        >>> check_seed("eval.seed", 2**32)
+        Traceback (most recent call last):
+        ...
+        ValueError: eval.seed=4294967296 is out of range; allowed: integers in [0, 4294967295] (the noise streams hash 32-bit seeds)
+    """
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)
+    try:
+        check_range(name, value, 0, SEED_MAX, integer=True)
+    except ValueError as err:
+        raise ValueError(f"{err} (the noise streams hash 32-bit seeds)") from None
+    return value
+
+
+def check_writable(name: str, path: str | os.PathLike | None) -> None:
+    """Raise ``ValueError`` naming the option unless a file can be written at ``path`` (its
+    folder exists and is writable, and the path is not a folder); None passes. Checked at a
+    command's start, so that a long job does not fail at its end."""
+    if path is None:
+        return
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise ValueError(f"{name} {path} is a folder; allowed: a file path")
+    if not folder.is_dir():
+        raise ValueError(f"{name} {path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"{name} {path} cannot be written (no permission)")

@@ -24,12 +24,17 @@ from __future__ import annotations
 
 import functools
 import logging
-import os
 import sys
 from collections.abc import Callable
 from typing import Any
 
+from hydra.errors import HydraException
+from omegaconf import DictConfig
+from omegaconf.errors import OmegaConfBaseException
+
 from oversight_rl import run_folder
+from oversight_rl.hydra_cli import check_hydra_job, is_setting_error, one_line
+from oversight_rl.hydra_cli import full_error as _full_error
 from oversight_rl.run_folder import InvalidRunError
 from oversight_rl.runs import folder
 from oversight_rl.runs.stop import (
@@ -71,8 +76,8 @@ def _in_multirun() -> bool:
 
 
 def _fail(err: BaseException, code: int) -> None:
-    message = " ".join(str(err).split()) or type(err).__name__
-    if os.environ.get("HYDRA_FULL_ERROR") == "1":
+    message = one_line(err)
+    if _full_error():
         raise err
     if _in_multirun():  # one line in the job's log; Hydra marks the job failed and goes on
         _log_to_files(logging.ERROR, message)
@@ -107,21 +112,30 @@ def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
         run_folder.git_commit()  # the source at the command's start is what run_info records
         try:
             with terminate_like_interrupt():
+                if args and isinstance(args[0], DictConfig):
+                    check_hydra_job(args[0])  # +key=value that nothing reads, unset ???
                 return func(*args, **kwargs)
         except InvalidRunError as err:
             _fail(err, EXIT_INVALID_RUN)
-        except (ValueError, FileNotFoundError) as err:
+        except (ValueError, FileNotFoundError, OSError, HydraException,
+                OmegaConfBaseException) as err:
+            folder.record_end("failed", err)
+            _fail(err, EXIT_BAD_INPUT)
+        except TypeError as err:  # a setting of the wrong kind (the project's checks) only
+            if not is_setting_error(err):
+                folder.record_end("failed", err)
+                raise
             folder.record_end("failed", err)
             _fail(err, EXIT_BAD_INPUT)
         except RunInterrupted as err:
-            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            if _full_error():
                 raise
             _log_to_files(logging.WARNING, str(err))
             _flush_logs()
             print(str(err), file=sys.stderr, flush=True)
             raise SystemExit(exit_code(err.signum)) from None
         except KeyboardInterrupt as err:
-            if os.environ.get("HYDRA_FULL_ERROR") == "1":
+            if _full_error():
                 raise
             folder.remove_startup_leftovers()
             signum = signal_of(err)

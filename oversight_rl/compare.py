@@ -30,23 +30,57 @@ log = logging.getLogger(__name__)
 TRAINING_FIELDS = ("transitions", "best_transitions", "best_dev_value", "dev_history")
 
 
+def _json(path: Path) -> dict:
+    """A JSON file of a run folder, or ``ValueError`` naming the file if it is not JSON."""
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"compare: {path} is not valid JSON ({err}); is the run "
+                         "finished, or was the file cut short?") from None
+
+
+def _distinct(labelled: list[tuple[str, Path, dict, bool]]) -> list[str | None]:
+    """The label of each ``(label, folder, value, shared)``: a label that two entries share
+    (two runs of one method) becomes ``label (folder)`` for each, so that no run silently
+    replaces another; a ``shared`` entry (a benchmark of a training run) that repeats an equal
+    one (the same benchmark from several training runs) gets None (kept once)."""
+    distinct: dict[str, list] = {}
+    for label, _, value, shared in labelled:
+        if not shared or all(value != v for v in distinct.get(label, [])):
+            distinct.setdefault(label, []).append(value)
+    out, kept = [], set()
+    for label, folder, _, shared in labelled:
+        name = label if len(distinct[label]) == 1 else f"{label} ({folder})"
+        out.append(None if shared and name in kept else name)
+        kept.add(name)
+    return out
+
+
 def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int], dict[str, dict]]:
     """``{method: summary}`` of the folders, the path counts their summaries were run on, and
-    ``{method: training fields of run_info.json}`` of the folders that are training runs."""
-    results, paths, trained = {}, set(), {}
+    ``{method: training fields of run_info.json}`` of the folders that are training runs. Two
+    runs of the same method are both kept, each labelled with its folder."""
+    results, paths, trained = [], set(), []
     for folder in folders:
         info_file = folder / "run_info.json"
-        info = json.loads(info_file.read_text()) if info_file.exists() else {}
-        summary = read_summary(folder, "compare")
-        method = info.get("method", folder.name)
-        results[method] = summary
+        info = _json(info_file) if info_file.exists() else {}
+        try:
+            summary = read_summary(folder, "compare")
+        except json.JSONDecodeError as err:
+            raise ValueError(f"compare: {folder / 'summary.json'} is not valid JSON ({err}); "
+                             "is the run finished, or was the file cut short?") from None
+        method = info.get("method") or folder.name
+        results.append((method, folder, summary, False))
         if info.get("dev_history"):
-            trained[method] = {key: info[key] for key in TRAINING_FIELDS}
+            trained.append((method, folder, {key: info[key] for key in TRAINING_FIELDS}))
         benchmarks = folder / "benchmarks.json"
         if benchmarks.exists():
-            results.update(json.loads(benchmarks.read_text()))
+            results += [(name, folder, value, True) for name, value in _json(benchmarks).items()]
         paths |= {s["n_paths"] + s["invalid_paths"] for s in summary.values()}
-    return results, paths, trained
+    labels = _distinct(results)
+    label_of = {(m, f): lab for (m, f, _, _), lab in zip(results, labels, strict=True)}
+    summaries = {lab: v for (_, _, v, _), lab in zip(results, labels, strict=True) if lab}
+    return summaries, paths, {label_of[m, f]: value for m, f, value in trained}
 
 
 @entry_point
@@ -56,10 +90,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/comparison"),
                         help="output folder (default: outputs/comparison)")
     args = parser.parse_args(argv)
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out} is a file; allowed: a folder (new or a comparison's)")
     claim(args.out, "another --out")
     results, paths, trained = collect(args.folders)
     if len(paths) > 1:
-        raise SystemExit(f"the runs were evaluated on different numbers of paths: {sorted(paths)}")
+        raise ValueError(f"compare: the runs were evaluated on different numbers of paths "
+                         f"{sorted(paths)}; allowed: runs on the same common-noise paths")
     log.info("compare: writing to %s", args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     table = "\n".join([

@@ -18,6 +18,24 @@ from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.runs.folder import RESOLVERS
 
+# the schemas that the yaml files of a group extend (``- /schema/algo/ppo@_here_``) live in
+# their own groups, so that ``algo=ppo_schema`` is no option and ``--help`` does not list them
+SCHEMAS = "schema"
+
+
+def config_groups() -> str:
+    """The groups of the running command with their options, one line each, for ``--help``
+    (Hydra's own list would show every group of every command and the schemas)."""
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.core.hydra_config import HydraConfig
+
+    loader = GlobalHydra.instance().config_loader()
+    groups = [g for g in HydraConfig.get().runtime.choices
+              if not g.startswith(("hydra/", f"{SCHEMAS}/"))]
+    lines = [f"{g}: {', '.join(sorted(loader.get_group_options(g)))}"
+             for g in sorted({*groups, "hydra/launcher"})]
+    return "\n".join(lines)
+
 
 def register_configs() -> None:
     """Register the schemas of every group of ``train``, ``evaluate`` and ``solve``, and the
@@ -25,6 +43,8 @@ def register_configs() -> None:
     for name, resolver in RESOLVERS.items():
         if not OmegaConf.has_resolver(name):
             OmegaConf.register_new_resolver(name, resolver, use_cache=True)  # one folder a run
+    if not OmegaConf.has_resolver("oversight_rl.config_groups"):
+        OmegaConf.register_new_resolver("oversight_rl.config_groups", config_groups)
     from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
     from oversight_rl.training.config import training_schemas
 
@@ -32,6 +52,9 @@ def register_configs() -> None:
     cs.store(group="env", name="baseline", node=EnvConfig)
     cs.store(group="eval", name="default", node=EvalConfig)
     for group, name, node in training_schemas():
-        cs.store(group=group, name=name, node=node)
-    cs.store(group="benchmark", name="schema", node=BenchmarkConfig)
+        if name.endswith("_schema"):  # what a group's yaml files extend, not an option of it
+            cs.store(group=f"{SCHEMAS}/{group}", name=name.removesuffix("_schema"), node=node)
+        else:
+            cs.store(group=group, name=name, node=node)
+    cs.store(group=f"{SCHEMAS}/benchmark", name="benchmark", node=BenchmarkConfig)
     cs.store(group="solve", name="default", node=SolveConfig)

@@ -28,6 +28,8 @@ from oversight_rl.checks import structured
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.envs.resources import check_memory
+from oversight_rl.hydra_cli import hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
 from oversight_rl.threads import use_threads
@@ -42,6 +44,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     claim(run_dir)
     settings: EvalConfig = structured(EvalConfig, cfg.eval, "eval")
     spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
+    check_memory(spec.params, settings.paths * len(settings.starts), "eval.paths", spec.dtype)
     use_threads(cfg.get("threads"), cfg.get("kernel_threads"))
     if cfg.get("checkpoint"):
         from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
@@ -72,6 +75,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     return summary
 
 
+@hydra_errors
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="evaluate")
 @entry_point
 def main(cfg: DictConfig) -> None:

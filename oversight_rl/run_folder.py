@@ -41,23 +41,49 @@ class InvalidRunError(RuntimeError):
 
 def run_status(summary: dict[str, dict], max_invalid_fraction: float) -> dict:
     """Whether a run's results can be trusted: valid when its invalid paths (broken simulator
-    bounds), over all starts, are at most ``max_invalid_fraction`` of its paths."""
+    bounds), over all starts, are at most ``max_invalid_fraction`` of its paths, and every
+    statistic is a finite number (``non_finite`` names those that are not; the conditional
+    effort is undefined, not wrong, when no path spent time under the Human)."""
     invalid = sum(int(s["invalid_paths"]) for s in summary.values())
     paths = sum(int(s["n_paths"]) + int(s["invalid_paths"]) for s in summary.values())
     fraction = invalid / paths
+    non_finite = [f"{start}.{name}" for start, stats in summary.items()
+                  for name, value in _numbers(stats) if not name.startswith(UNDEFINED_ALLOWED)
+                  and not math.isfinite(value)]
     return {
-        "valid": fraction <= max_invalid_fraction,
+        "valid": fraction <= max_invalid_fraction and not non_finite,
         "invalid_paths": invalid,
         "paths": paths,
         "invalid_fraction": fraction,
         "max_invalid_fraction": max_invalid_fraction,
+        "non_finite": non_finite,
     }
+
+
+UNDEFINED_ALLOWED = ("conditional_effort",)  # statistics that may be undefined (NaN)
+
+
+def _numbers(stats, prefix: str = ""):
+    """``(dotted name, float)`` of every number in a nested statistics dict."""
+    for key, value in stats.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            yield from _numbers(value, f"{name}.")
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield name, float(value)
 
 
 def status_line(status: dict) -> str:
     """One line for tables and messages."""
     if status["valid"]:
         return f"valid run: {status['invalid_paths']} of {status['paths']} paths invalid"
+    if status.get("non_finite"):
+        names = status["non_finite"]
+        return (
+            f"INVALID RUN: {len(names)} statistic(s) are not finite numbers (e.g. "
+            f"{', '.join(names[:3])}): an overflow in the model's numbers (check env.params); "
+            "they are not results"
+        )
     return (
         f"INVALID RUN: {status['invalid_paths']} of {status['paths']} paths "
         f"({100 * status['invalid_fraction']:.2f}%) broke a simulator bound, more than the "

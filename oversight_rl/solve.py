@@ -50,6 +50,7 @@ from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
 from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
+from oversight_rl.hydra_cli import hydra_errors
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.run_folder import command_line, write_json
 from oversight_rl.runs.finish import finish
@@ -189,6 +190,7 @@ def _print_report(report: dict) -> None:
     log.info("\n".join(lines))
 
 
+@hydra_errors
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="solve")
 @entry_point
 def main(cfg: DictConfig) -> None:

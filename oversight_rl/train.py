@@ -22,11 +22,13 @@ from omegaconf import DictConfig
 
 from oversight_rl.cli import entry_point
 from oversight_rl.config import register_configs
+from oversight_rl.hydra_cli import hydra_errors
 from oversight_rl.runs.train import train
 
 register_configs()
 
 
+@hydra_errors
 @hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="train")
 @entry_point
 def main(cfg: DictConfig) -> None:

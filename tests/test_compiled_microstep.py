@@ -72,7 +72,7 @@ def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommend
 def test_compiled_interval_flags_the_same_invalid_paths(recommender):
     """An explosive excitation and a one-slot report: thinning-bound breaks and report overflows
     flag the same paths in both."""
-    params = ModelParams(excitation_scale=2.4)
+    params = ModelParams(excitation_scale=2.4, allow_explosive=True)
     actions = [torch.tensor([[0.2, 0.0, 0.0]]).expand(128, 3)] * 40
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the explosive-process warning

@@ -1,6 +1,6 @@
 # CT-DDPG without filters (docs/model.md section 7.4): Hawkes-CT-DDPG with the 40 filter inputs held at zero
 defaults:
-  - ct_ddpg_schema
+  - /schema/algo/ct_ddpg@_here_
   - _self_
 
 name: ct_ddpg

@@ -1,6 +1,6 @@
 # DDPG without filters (docs/model.md section 7.3): DDPG with the 40 filter inputs held at zero
 defaults:
-  - ddpg_schema
+  - /schema/algo/ddpg@_here_
   - _self_
 
 name: ddpg

@@ -1,6 +1,6 @@
 # Hawkes-DDPG (docs/model.md section 7.3): DDPG on the 46-number observation with the Hawkes filter bank
 defaults:
-  - ddpg_schema
+  - /schema/algo/ddpg@_here_
   - _self_
 
 name: hawkes_ddpg

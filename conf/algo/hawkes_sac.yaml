@@ -1,6 +1,6 @@
 # Hawkes-SAC (docs/model.md section 7.3): SAC on the 46-number observation with the Hawkes filter bank
 defaults:
-  - sac_schema
+  - /schema/algo/sac@_here_
   - _self_
 
 name: hawkes_sac

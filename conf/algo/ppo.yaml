@@ -1,6 +1,6 @@
 # PPO without filters (docs/model.md section 7.2): Hawkes-PPO with the 40 filter inputs held at zero
 defaults:
-  - ppo_schema
+  - /schema/algo/ppo@_here_
   - _self_
 
 name: ppo

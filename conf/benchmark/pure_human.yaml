@@ -1,6 +1,6 @@
 # Pure Human (I = 0, nu = 0 forever, (a, e) optimised): W(t, x, z), ansatz constant -12
 defaults:
-  - schema
+  - /schema/benchmark/benchmark@_here_
   - _self_
 name: pure_human
 offset: -12.0

@@ -1,6 +1,6 @@
 # metrics only in the run folder: metrics/train.csv, metrics/eval.csv, metrics/time.csv
 defaults:
-  - logger_schema
+  - /schema/logger/logger@_here_
   - _self_
 
 backend: csv

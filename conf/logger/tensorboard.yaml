@@ -1,6 +1,6 @@
 # also TensorBoard event files in <run>/tensorboard (needs: pip install -e '.[tensorboard]')
 defaults:
-  - logger_schema
+  - /schema/logger/logger@_here_
   - _self_
 
 backend: tensorboard

@@ -1,6 +1,6 @@
 # also Weights & Biases, offline by default (logger.mode=online to sync; wandb sync <run>/wandb later)
 defaults:
-  - logger_schema
+  - /schema/logger/logger@_here_
   - _self_
 
 backend: wandb

@@ -16,8 +16,9 @@ from torchrl.envs import TransformedEnv
 from tqdm.auto import tqdm
 
 from oversight_rl.analysis.stats import BurstTracker, paired_difference, summarise
-from oversight_rl.checks import check_range
+from oversight_rl.checks import check_range, check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.envs.resources import check_memory
 from oversight_rl.physics.regimes import STARTS
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
@@ -39,7 +40,7 @@ class EvalConfig:
     def __post_init__(self) -> None:
         check_range("eval.paths", self.paths, 2, integer=True)
         check_range("eval.max_invalid_fraction", self.max_invalid_fraction, 0.0, 1.0)
-        check_range("eval.seed", self.seed, 0, integer=True)
+        check_seed("eval.seed", self.seed)
         check_starts("eval.starts", self.starts)
 
 
@@ -83,9 +84,10 @@ class Evaluator:
     ) -> None:
         check_starts("starts", starts)
         check_range("paths", paths, 2, integer=True)
-        check_range("seed", seed, 0, integer=True)
+        seed = check_seed("seed", seed)
+        check_memory(spec.params, int(paths) * len(starts), "paths", spec.dtype)
         self.spec, self.params = spec, spec.params
-        self.paths, self.seed, self.starts = int(paths), int(seed), tuple(starts)
+        self.paths, self.seed, self.starts = int(paths), seed, tuple(starts)
         self.filters, self.device, self.progress = filters, spec.device, progress
 
     def run(self, policy: Policy, starts: Sequence[str] | None = None) -> dict[str, dict]:

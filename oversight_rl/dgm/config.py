@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from oversight_rl.checks import check_range
+from oversight_rl.checks import check_range, check_seed
 from oversight_rl.dgm.collocation import CollocationConfig
 from oversight_rl.dgm.train import TrainConfig
 from oversight_rl.envs.factory import torch_dtype
@@ -68,7 +68,7 @@ class SolveConfig(TrainConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_range("solve.dev_paths", self.dev_paths, 2, integer=True)
-        check_range("solve.dev_seed", self.dev_seed, 0, integer=True)
+        check_seed("solve.dev_seed", self.dev_seed)
         check_range("solve.audit_points", self.audit_points, 1, integer=True)
         check_range("solve.audit_quadrature", self.audit_quadrature, 1, integer=True)
         torch_dtype(self.dtype, "solve.dtype")

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import torch
 from tqdm.auto import tqdm
 
-from oversight_rl.checks import check_range
+from oversight_rl.checks import check_range, check_seed
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.hjb import REGIME_NAMES, BenchmarkHJB, StatePoints
 from oversight_rl.schedule import cosine_factor
@@ -50,7 +50,7 @@ class TrainConfig:
         for name in ("learning_rate", "grad_clip", "residual_scale"):
             check_range(f"solve.{name}", getattr(self, name), 0.0, low_open=True)
         check_range("solve.lr_floor", self.lr_floor, 0.0, 1.0)
-        check_range("solve.seed", self.seed, 0, integer=True)
+        check_seed("solve.seed", self.seed)
 
 
 @dataclass

@@ -14,9 +14,10 @@ from dataclasses import dataclass, field
 import torch
 from torchrl.envs import Compose, TransformedEnv
 
+from oversight_rl.envs.resources import check_device, check_memory
 from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
-from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.params import ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.simulator import MICROSTEPS
 
@@ -52,7 +53,7 @@ class EnvConfig:
                 "env.microstep='compiled' runs in float32 on the CPU; got "
                 f"env.dtype={self.dtype!r}, env.device={self.device!r} (use env.microstep=eager)"
             )
-        self.params.check_stable()  # an explosive process: say so before simulating
+        check_device("env.device", self.device)
         if isinstance(self.max_reported_incidents, bool) or self.max_reported_incidents < 1:
             raise ValueError(
                 f"env.max_reported_incidents={self.max_reported_incidents!r} is out of range; "
@@ -88,7 +89,10 @@ class EnvSpec:
     microstep: str = "eager"
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "params", as_params(self.params))
         object.__setattr__(self, "dtype", torch_dtype(self.dtype, "dtype"))
+        check_device("device", self.device)
+        check_memory(self.params, 1, "paths")  # the noise tables (horizon), before any solve
         if self.recommender is None:
             object.__setattr__(self, "recommender", NominalRecommender(self.params))
 
@@ -110,6 +114,11 @@ def make_env(
 ) -> TransformedEnv:
     """The simulator with the filter bank (zero when ``filters`` is False) and the policy
     observation."""
+    if not isinstance(spec, EnvSpec):
+        raise TypeError(
+            f"make_env takes an EnvSpec, got {type(spec).__name__}; e.g. "
+            "make_env(EnvSpec(ModelParams(...)), batch_size, initial_regime)"
+        )
     base = TurbulentOversightEnv(
         spec.params,
         batch_size=batch_size,

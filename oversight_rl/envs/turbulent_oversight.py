@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Mapping
 from dataclasses import fields
 from typing import Any
 
@@ -10,7 +12,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.checks import check_range, check_seed
+from oversight_rl.envs.resources import check_device, check_memory
+from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI, HUMAN, initial_regimes
 from oversight_rl.physics.simulator import SimState, Simulator
@@ -97,11 +101,15 @@ class TurbulentOversightEnv(EnvBase):
         max_reported_incidents: int = 8,
         microstep: str = "eager",
     ) -> None:
-        if int(batch_size) < 1:
-            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if isinstance(batch_size, numbers.Integral) and not isinstance(batch_size, bool):
+            batch_size = int(batch_size)
+        check_range("batch_size", batch_size, 1, integer=True)
         n = int(batch_size)
+        check_device("device", device)
+        params = as_params(params)
+        check_memory(params, n, "batch_size", dtype)
         super().__init__(device=device, batch_size=torch.Size([n]))
-        self.params = params if params is not None else ModelParams()
+        self.params = params
         self.sim = Simulator(
             self.params, recommender, dtype, device, max_reported_incidents, microstep
         )
@@ -182,7 +190,7 @@ class TurbulentOversightEnv(EnvBase):
 
     # ------------------------------------------------------------------ EnvBase hooks
     def _set_seed(self, seed: int | None) -> None:
-        self.seed = 0 if seed is None else int(seed)
+        self.seed = 0 if seed is None else check_seed("seed", seed)
         # the next reset of a path starts episode 0 of the new seed's streams
         self._next_episode = torch.zeros(self.batch_size, dtype=torch.long, device=self.device)
 
@@ -237,6 +245,11 @@ class TurbulentOversightEnv(EnvBase):
             raise TypeError(
                 f"action has dtype {action.dtype}; allowed: a floating-point tensor "
                 f"(the env's dtype is {self.dtype}) of the physical controls (a, e, nu)"
+            )
+        if tuple(action.shape) != (*self.batch_size, 3):
+            raise ValueError(
+                f"action has shape {tuple(action.shape)}; allowed: {(*self.batch_size, 3)} "
+                "(one (a, e, nu) per path)"
             )
         action = action.detach().to(self.dtype)
         spec = self.action_spec
@@ -343,12 +356,19 @@ class TurbulentOversightEnv(EnvBase):
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state` (the env must have the same batch size)."""
+        keys = ("seed", "next_episode", "initial_regime", "path_ids", "sim")
+        if not isinstance(state, Mapping) or set(state) != set(keys):
+            got = sorted(state) if isinstance(state, Mapping) else type(state).__name__
+            raise ValueError(
+                f"set_state: the state must be a dict from get_state() with the keys "
+                f"{list(keys)}, got {got}"
+            )
         if tuple(state["path_ids"].shape) != tuple(self.path_ids.shape):
             raise ValueError(
                 f"the saved env state has {state['path_ids'].shape[0]} paths, this env "
                 f"{self.path_ids.shape[0]} (batch_size must match)"
             )
-        self.seed = int(state["seed"])
+        self.seed = check_seed("seed", state["seed"])
         self._next_episode = state["next_episode"].to(self.device).clone()
         self.initial_regime = state["initial_regime"].to(self.device).clone()
         self.path_ids = state["path_ids"].to(self.device).clone()

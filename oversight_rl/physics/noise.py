@@ -24,6 +24,8 @@ import math
 
 import torch
 
+from oversight_rl.checks import SEED_MAX
+
 MICROSTEP_DRAWS = 6
 CANDIDATE_DRAWS = 3
 _KEY_SALT = 0x9E3779B9
@@ -100,9 +102,17 @@ class CommonNoise:
 
     @staticmethod
     def path_keys(seed: int, path_ids: torch.Tensor, episodes: torch.Tensor) -> torch.Tensor:
-        """One 32-bit key per path from the seed, the path id and the path's episode counter."""
-        folded = (int(seed) & 0xFFFFFFFF) ^ ((int(seed) >> 32) & 0xFFFFFFFF)
-        seed_key = fmix32(as_int32(folded ^ _KEY_SALT)).to(path_ids.device)
+        """One 32-bit key per path from the seed, the path id and the path's episode counter.
+
+        The hash takes every bit of a seed in ``[0, SEED_MAX]``; a seed outside raises
+        ``ValueError`` (folding it would give two seeds the same paths)."""
+        seed = int(seed)
+        if not 0 <= seed <= SEED_MAX:
+            raise ValueError(
+                f"seed={seed} is out of range; allowed: integers in [0, {SEED_MAX}] (the noise "
+                "streams hash 32-bit seeds)"
+            )
+        seed_key = fmix32(as_int32(seed ^ _KEY_SALT)).to(path_ids.device)
         key = fmix32(as_int32(path_ids) ^ seed_key)
         return fmix32(key ^ as_int32(episodes).to(path_ids.device))
 

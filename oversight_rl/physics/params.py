@@ -7,7 +7,10 @@ so ``env.params.excitation_scale=1.5`` on the command line overrides a field dir
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import numbers
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
 
 import numpy as np
@@ -33,7 +36,10 @@ class ModelParams:
     Fields are flat scalars so that each can be overridden from Hydra. Derived quantities
     (the excitation matrix after scaling, the human fixed cost after scaling, ...) are
     properties. Construction validates every field and raises ``ValueError`` naming the field
-    and its allowed range.
+    and its allowed range (the command line's ``env.params`` goes through the same checks), and
+    refuses an explosive incident process (branching ratio >= 1) unless ``allow_explosive``.
+    NumPy scalars are accepted as numbers. The object is frozen once built: derive another
+    with ``dataclasses.replace(p, excitation_scale=1.5)``, which checks again.
 
     Examples:
         >>> p = ModelParams(excitation_scale=1.5)
@@ -41,6 +47,10 @@ class ModelParams:
         [[0.6000000000000001, 0.15000000000000002], [0.15000000000000002, 0.6000000000000001]]
         >>> p.decisions_per_episode, p.microsteps_per_decision
         (160, 5)
+        >>> p.excitation_scale = 2.0
+        Traceback (most recent call last):
+        ...
+        dataclasses.FrozenInstanceError: ModelParams is frozen; use dataclasses.replace(params, excitation_scale=...), which checks the new value
     """
 
     # time grid
@@ -110,9 +120,29 @@ class ModelParams:
     excitation_scale: float = 1.0
     human_cost_scale: float = 1.0
     switch_fee_scale: float = 1.0
+    # an explosive incident process (branching ratio >= 1) is refused unless this is set (to
+    # study the thinning bound: its paths are flagged invalid)
+    allow_explosive: bool = False
 
     def __post_init__(self) -> None:
+        for name in fields(self):  # NumPy scalars (np.float32(1.5)) are numbers too
+            value = getattr(self, name.name)
+            if isinstance(value, numbers.Real) and not isinstance(value, (bool, int, float)):
+                is_int = isinstance(value, numbers.Integral)
+                object.__setattr__(self, name.name, int(value) if is_int else float(value))
         self._validate()
+        object.__setattr__(self, "_frozen", True)
+
+    def __setattr__(self, name: str, value) -> None:
+        if getattr(self, "_frozen", False):
+            raise dataclasses.FrozenInstanceError(
+                f"ModelParams is frozen; use dataclasses.replace(params, {name}=...), which "
+                "checks the new value"
+            )
+        object.__setattr__(self, name, value)
+
+    def __delattr__(self, name: str) -> None:
+        raise dataclasses.FrozenInstanceError("ModelParams is frozen")
 
     # ------------------------------------------------------------------ validation
     def _validate(self) -> None:
@@ -130,10 +160,18 @@ class ModelParams:
             "error_vol_scale", "error_vol_base", "error_vol_gain", "excitation_scale",
             "human_cost_scale", "switch_fee_scale",
         )  # fmt: skip
+        if not isinstance(self.allow_explosive, bool):
+            raise TypeError(
+                f"ModelParams.allow_explosive must be true or false, got {self.allow_explosive!r}")
         for name in fields(self):
             value = getattr(self, name.name)
+            if name.name == "allow_explosive":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise TypeError(f"ModelParams.{name.name} must be a number, got {value!r}")
+                raise TypeError(
+                    f"ModelParams.{name.name}={value!r} is not a number; allowed: a float "
+                    f"(got {type(value).__name__})"
+                )
             if not math.isfinite(value):
                 raise ValueError(f"ModelParams.{name.name} must be finite, got {value!r}")
         for name in positive:
@@ -180,6 +218,8 @@ class ModelParams:
             f"whole multiples of decision_interval={self.decision_interval}",
             self.horizon,
         )
+        if not self.allow_explosive:
+            self.check_stable()
 
     # ------------------------------------------------------------------ derived quantities
     @property
@@ -230,10 +270,11 @@ class ModelParams:
         ratio = self.branching_ratio
         if ratio >= 1.0:
             raise ValueError(
-                f"env.params: the branching ratio is {ratio:.4g} >= 1 (spectral radius of the "
+                f"ModelParams: the branching ratio is {ratio:.4g} >= 1 (spectral radius of the "
                 f"excitation matrix {self.excitation_radius:.4g} x kernel integral 1/(rho (beta - 1)) with rho={self.kernel_rho}, "
                 f"beta={self.kernel_beta}): the incident process is explosive and the paths "
-                "would break the thinning bound; allowed: branching ratio < 1 (0.5 at baseline)"
+                "would break the thinning bound; allowed: branching ratio < 1 (0.5 at baseline; "
+                "allow_explosive=true to study the thinning bound)"
             )
 
     @property
@@ -265,6 +306,33 @@ class ModelParams:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def as_params(value: ModelParams | Mapping | None, name: str = "params") -> ModelParams:
+    """``value`` as :class:`ModelParams`: itself, the baseline for None, or built (and checked)
+    from a mapping of its fields (``{"excitation_scale": 1.5}``).
+
+    Examples:
+        >>> as_params({"excitation_scale": 1.5}).excitation_scale
+        1.5
+        >>> as_params({"excitaton_scale": 1.5})
+        Traceback (most recent call last):
+        ...
+        ValueError: params.excitaton_scale is not a field of ModelParams; allowed: horizon, ...
+    """
+    if value is None:
+        return ModelParams()
+    if isinstance(value, ModelParams):
+        return value
+    if isinstance(value, Mapping):
+        known = [f.name for f in fields(ModelParams)]
+        unknown = [k for k in value if k not in known]
+        if unknown:
+            raise ValueError(
+                f"{name}.{unknown[0]} is not a field of ModelParams; allowed: {', '.join(known)}")
+        return ModelParams(**value)
+    raise TypeError(
+        f"{name} must be a ModelParams or a mapping of its fields, got {type(value).__name__}")
 
 
 def _tanh(x):

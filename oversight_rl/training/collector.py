@@ -37,10 +37,9 @@ class RolloutCollector:
             ``"policy"`` (inference).
 
     Examples:
-        >>> from oversight_rl.analysis.evaluator import make_env
-        >>> from oversight_rl.physics.params import ModelParams
+        >>> from oversight_rl.envs.factory import EnvSpec, make_env
         >>> from oversight_rl.analysis.baselines import ConstantPolicy
-        >>> env = make_env(ModelParams(), 4, "split", seed=0)
+        >>> env = make_env(EnvSpec(), 4, "split", seed=0)
         >>> collector = RolloutCollector(env, ConstantPolicy(), 3, ["action", ("next", "reward")])
         >>> data, stats = collector.rollout()
         >>> data.batch_size

@@ -19,8 +19,9 @@ from omegaconf import DictConfig
 from oversight_rl.algorithms import LEARNERS
 from oversight_rl.algorithms.base import AlgoConfig
 from oversight_rl.analysis.evaluator import EvalConfig
-from oversight_rl.checks import check_range, structured
-from oversight_rl.envs.factory import EnvConfig
+from oversight_rl.checks import check_range, check_seed, structured
+from oversight_rl.envs.factory import EnvConfig, torch_dtype
+from oversight_rl.envs.resources import check_memory
 from oversight_rl.models.actor_critic import ModelConfig, check_model_controls
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
@@ -45,8 +46,12 @@ class CollectorConfig:
                 f"collector.envs={self.envs} is out of range; allowed: even integers >= 2 "
                 "(exactly half Human starts and half AI starts)"
             )
-        check_range("collector.total_transitions", self.total_transitions, self.envs,
-                    integer=True)
+        check_range("collector.total_transitions", self.total_transitions, 2, integer=True)
+        if self.envs > self.total_transitions:  # the setting that is too large is envs
+            raise ValueError(
+                f"collector.envs={self.envs} is out of range; allowed: even integers in [2, "
+                f"collector.total_transitions={self.total_transitions}]"
+            )
 
 
 @dataclass
@@ -62,7 +67,7 @@ class TrainEvalConfig(EvalConfig):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_range("eval.dev_paths", self.dev_paths, 2, integer=True)
-        check_range("eval.dev_seed", self.dev_seed, 0, integer=True)
+        check_seed("eval.dev_seed", self.dev_seed)
         check_range("eval.dev_interval", self.dev_interval, 1, integer=True)
         if self.dev_seed == self.seed:
             raise ValueError(
@@ -196,9 +201,12 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     )
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
-    seed = cfg.seed
-    check_range("seed", seed, 0, integer=True)
-    for name in ("dev_seed", "seed"):
+    dtype = torch_dtype(groups["env"].dtype)
+    check_memory(params, collector.envs, "collector.envs", dtype)  # before any allocation
+    check_memory(params, evaluation.paths * len(evaluation.starts), "eval.paths", dtype)
+    check_memory(params, evaluation.dev_paths * 2, "eval.dev_paths", dtype)
+    seed = check_seed("seed", cfg.seed)  # every seed is one the noise tells apart: the
+    for name in ("dev_seed", "seed"):  # comparisons below compare the paths actually drawn
         if getattr(evaluation, name) == seed:
             raise ValueError(
                 f"eval.{name}={seed} equals the training seed; allowed: any other integer "

@@ -29,9 +29,13 @@ from pathlib import Path
 
 import torch
 from hydra import compose, initialize_config_module
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import open_dict
 
 from oversight_rl.algorithms import LEARNERS
+from oversight_rl.checks import check_range, check_writable
 from oversight_rl.config import register_configs
+from oversight_rl.hydra_cli import check_added_keys
 from oversight_rl.physics import compiled
 from oversight_rl.threads import threads_argument, use_threads
 from oversight_rl.training.build import build
@@ -75,9 +79,17 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("overrides", nargs="*")
     args = parser.parse_args(argv)
+    if args.rounds is not None:
+        check_range("--rounds", args.rounds, 1, integer=True)
+    check_writable("--json", args.json)  # before the timing, not after it
     register_configs()
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
-        cfg = compose(config_name="train", overrides=["progress=false", *args.overrides])
+        cfg = compose(config_name="train", overrides=["progress=false", *args.overrides],
+                      return_hydra_config=True)
+    parsed = OverridesParser.create().parse_overrides(args.overrides)
+    check_added_keys(cfg, parsed, set(cfg.hydra.runtime.choices), "bench train")
+    with open_dict(cfg):
+        del cfg["hydra"]
     settings = check_train_config(cfg)
     use_threads(args.threads or settings.threads, settings.kernel_threads)
     algo = settings.algo

@@ -1,0 +1,187 @@
+"""Hydra's side of the one-line errors of :mod:`oversight_rl.cli`.
+
+* :func:`hydra_errors` decorates a ``hydra.main`` function: Hydra's own mistakes (an unknown key
+  or option, a wrong type, a run folder that cannot be made) print one ``error:`` line and
+  exit 2 like the command's own errors, instead of Hydra's multi-line report (exit 1);
+* :func:`check_hydra_job` refuses what Hydra lets through but nothing would read: a
+  ``+key=value`` override of a key that no schema knows, a mandatory value left unset;
+* :func:`one_line` is the message of any error on one line, without Hydra's decoration.
+
+``HYDRA_FULL_ERROR=1`` keeps Hydra's behaviour and every traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+EXIT_INVALID_RUN = 1  # as oversight_rl.cli
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+# set while hydra_errors asks Hydra (through HYDRA_FULL_ERROR=1) to raise its own errors instead
+# of printing them: the user did not ask for tracebacks
+_ONE_LINE = "OVERSIGHT_RL_ONE_LINE_ERRORS"
+_NOISE = ("full_key:", "object_type=", "reference_type=", "Config search path", "provider=",
+          "Set the environment variable HYDRA_FULL_ERROR", "See https://hydra.cc")
+
+
+def full_error() -> bool:
+    """Whether the user asked for tracebacks (``HYDRA_FULL_ERROR=1``)."""
+    return os.environ.get("HYDRA_FULL_ERROR") == "1" and os.environ.get(_ONE_LINE) != "1"
+
+
+def is_setting_error(err: BaseException) -> bool:
+    """Whether a ``TypeError`` was raised by the project's own checks (a setting of the wrong
+    kind), not by a wrong call somewhere (a bug, whose traceback is kept)."""
+    tb = err.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    module = tb.tb_frame.f_globals.get("__name__", "") if tb is not None else ""
+    return module.startswith("oversight_rl.")
+
+
+def one_line(err: BaseException) -> str:
+    """The message of ``err`` on one line, without Hydra's and OmegaConf's decoration (the
+    config search path, ``full_key:`` lines, the HYDRA_FULL_ERROR hint); an option that Hydra
+    cannot find lists the available ones; a wrapped error (``instantiate``) shows its cause.
+
+    Examples:
+        >>> one_line(ValueError("eval.paths=0 is out of range;\\n  allowed: integers in [2, inf)"))
+        'eval.paths=0 is out of range; allowed: integers in [2, inf)'
+    """
+    from hydra.errors import InstantiationException, MissingConfigException
+
+    cause = err.__cause__
+    if isinstance(err, InstantiationException) and isinstance(
+            cause, (ValueError, TypeError, OSError, OmegaConfBaseException)):
+        return one_line(cause)
+    text = str(err)
+    if isinstance(err, MissingConfigException) and "Could not find '" in text:
+        wanted = text.split("Could not find '", 1)[1].split("'", 1)[0]
+        group, _, option = wanted.rpartition("/")
+        options = [ln.strip() for ln in text.splitlines() if ln.startswith("\t")
+                   and "provider=" not in ln]
+        if group:
+            return (f"{group}={option} is not an option of {group}; allowed: "
+                    f"{', '.join(options) or '(none)'}")
+    if isinstance(cause, OmegaConfBaseException) and str(cause) not in text:
+        text = f"{text}\n{cause}"
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    lines = [ln for ln in lines if not ln.startswith(_NOISE)]
+    message = "; ".join(ln.rstrip(";") for ln in lines) or type(err).__name__
+    if isinstance(err, OSError) and err.filename and str(err.filename) not in message:
+        message = f"{message}: {err.filename}"
+    return message
+
+
+def _override_key_error(err: BaseException) -> str | None:
+    """``<key> is not a setting ...`` for Hydra's "Could not override" of a key no schema knows
+    (instead of its hint to add the key with ``+``, which nothing would read)."""
+    text = str(err)
+    if not text.startswith("Could not override '"):
+        return None
+    cause = err.__cause__
+    if cause is None or "not in struct" not in str(cause) and "not in '" not in str(cause):
+        return None  # another problem with that key (a wrong type): keep Hydra's message
+    key = text.split("'", 2)[1]
+    object_type = getattr(cause, "object_type", None)
+    fields = getattr(object_type, "__dataclass_fields__", None)
+    allowed = f"; allowed: {', '.join(fields)}" if fields else ""
+    parent = key.rpartition(".")[0]
+    return f"{key} is not a setting of {parent or 'the command'}{allowed}"
+
+
+def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorate a ``hydra.main`` function (see the module docstring). A multirun's failed job,
+    which Hydra re-raises after the other jobs ran, is reported the same way."""
+
+    @functools.wraps(main)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        if args or kwargs or full_error():
+            return main(*args, **kwargs)
+        saved = {k: os.environ.get(k) for k in ("HYDRA_FULL_ERROR", _ONE_LINE)}
+        os.environ["HYDRA_FULL_ERROR"] = os.environ[_ONE_LINE] = "1"
+        try:
+            return main()
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr, flush=True)
+            raise SystemExit(EXIT_INTERRUPTED) from None
+        except Exception as err:  # noqa: BLE001 - every error becomes one line
+            from oversight_rl.run_folder import InvalidRunError
+
+            message = _override_key_error(err) or one_line(err)
+            if isinstance(err, OSError) and err.filename:  # Hydra could not make the folder
+                message = (f"cannot write {err.filename} ({err.strerror}); allowed: a writable "
+                           "hydra.run.dir (or run the command from a writable folder)")
+            if any(a in ("-m", "--multirun") for a in sys.argv[1:]):
+                message = f"a job of the multirun failed (the others ran): {message}"
+            sys.stdout.flush()
+            print(f"error: {message}", file=sys.stderr, flush=True)
+            code = EXIT_INVALID_RUN if isinstance(err, InvalidRunError) else EXIT_BAD_INPUT
+            raise SystemExit(code) from None
+        finally:
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+
+    return wrapper
+
+
+def check_hydra_job(cfg: DictConfig) -> None:
+    """Refuse a ``+key=value`` (or ``++key=value``) override of a key that no schema knows and
+    a mandatory value left unset (``???``). Group selections (``+experiment=seeds``) and
+    ``hydra.*`` keys are Hydra's own."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.core.override_parser.overrides_parser import OverridesParser
+
+        if not HydraConfig.initialized():
+            return
+        hc = HydraConfig.get()
+        overrides = OverridesParser.create().parse_overrides(list(hc.overrides.task))
+    except Exception:  # noqa: BLE001 - not a Hydra job
+        return
+    check_added_keys(cfg, overrides, set(hc.runtime.choices), hc.job.name)
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        raise ValueError(
+            f"{missing[0]} is not set and has no default; set {missing[0]}=<value> on the "
+            "command line"
+        )
+
+
+def check_added_keys(cfg: DictConfig, overrides: list, groups: set[str], command: str) -> None:
+    """Refuse an added key (``+key=value``, ``++key=value`` of a key that no schema has) among
+    Hydra's parsed ``overrides`` of the composed ``cfg``; ``groups`` are the config groups
+    (``+group=option`` selects an option)."""
+    for override in overrides:
+        if not (override.is_add() or override.is_force_add()):
+            continue
+        key = override.key_or_group
+        if key == "hydra" or key.startswith("hydra.") or key.split("@")[0] in groups:
+            continue
+        parent_key, _, leaf = key.rpartition(".")
+        parent = OmegaConf.select(cfg, parent_key) if parent_key else cfg
+        schema = OmegaConf.get_type(parent) if isinstance(parent, DictConfig) else None
+        fields = getattr(schema, "__dataclass_fields__", None)
+        if override.is_force_add() and fields is not None and leaf in fields:
+            continue  # ++ on a setting that exists: an ordinary override
+        if fields is not None:
+            allowed = list(fields)
+        elif isinstance(parent, DictConfig):
+            allowed = [str(k) for k in parent if k not in (leaf, "hydra")]
+        else:
+            allowed = []
+        sign = "++" if override.is_force_add() else "+"
+        raise ValueError(
+            f"{key} is not a setting of {parent_key or command}; allowed: "
+            f"{', '.join(allowed)} ({sign}{key}=... adds a key that nothing reads)"
+        )
