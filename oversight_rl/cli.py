@@ -100,6 +100,9 @@ def setup_logging() -> None:
     elif root.level > logging.INFO or root.level == logging.NOTSET:
         root.setLevel(logging.INFO)
     logging.captureWarnings(True)
+    # torchrl's own coloured console handler prints INFO lines (a replay storage's creation)
+    # beside the command's messages; its warnings still show
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
 
 
 def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 
+from oversight_rl.checks import check_range
 from oversight_rl.physics.regimes import STARTS
 
 
@@ -25,6 +26,9 @@ class ConstantPolicy:
     starts: tuple[str, ...] = tuple(STARTS)
 
     def __init__(self, action: float = 0.5, effort: float = 0.5, switch_rate: float = 0.0):
+        controls = {"action": action, "effort": effort, "switch_rate": switch_rate}
+        for name, value in controls.items():  # the env checks the box; here, the kind
+            check_range(f"policy.{name}", value, 0.0)
         self.controls = (float(action), float(effort), float(switch_rate))
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -295,14 +295,31 @@ def _is_sensitivity_study(root: Path, jobs: list[Job]) -> bool:
     return any(j.experiment == "sensitivity" for j in jobs)
 
 
+def _swept_configurations(root: Path) -> list[str] | None:
+    """The configurations that the multirun's command line chose (``sensitivity=a,b``), None
+    if it chose none (the preset's sweep, all 11, or no sensitivity study)."""
+    multirun = root / "multirun.yaml"
+    if not multirun.is_file():
+        return None
+    task = OmegaConf.load(multirun).get("hydra", {}).get("overrides", {}).get("task") or []
+    for override in task:
+        key, _, value = str(override).partition("=")
+        if key.lstrip("+") == "sensitivity" and value:
+            names = value.removeprefix("choice(").removesuffix(")").split(",")
+            return [n.strip() for n in names if n.strip() in CONFIGURATIONS] or None
+    return None
+
+
 def load_study(root: Path | str, expect: str = "auto") -> Study:
     """Read every job of a multirun folder.
 
     Args:
         root: the multirun folder (``hydra.sweep.dir``), or any folder above job folders.
         expect: which configurations must be present: ``"all"`` the 11, ``"found"`` those
-            found, ``"auto"`` the 11 when the folder is a sensitivity study (its sweep ran
-            ``experiment=sensitivity`` or swept ``sensitivity``), else those found.
+            found, ``"auto"`` those that the multirun's command line chose
+            (``sensitivity=baseline,excitation_1.5``), else the 11 when the folder is a
+            sensitivity study (its sweep ran ``experiment=sensitivity`` or swept
+            ``sensitivity``), else those found.
 
     Raises:
         ValueError: if ``root`` is not a folder or holds no job folder.
@@ -316,7 +333,12 @@ def load_study(root: Path | str, expect: str = "auto") -> Study:
     if not folders:
         raise ValueError(f"study: {root} holds no job folder (no summary.json, no config.yaml)")
     jobs = [read_job(f, root) for f in folders]
-    if expect == "all" or (expect == "auto" and _is_sensitivity_study(root, jobs)):
+    swept = _swept_configurations(root)
+    if expect == "all":
+        expected = list(CONFIGURATIONS)
+    elif expect == "auto" and swept is not None:  # the sweep asked for these on its command line
+        expected = swept
+    elif expect == "auto" and _is_sensitivity_study(root, jobs):
         expected = list(CONFIGURATIONS)
     else:
         expected = []
@@ -433,7 +455,7 @@ def between_seeds(values: Sequence[float], level: float = 0.90) -> dict[str, flo
 
     Examples:
         >>> round(between_seeds([1.0, 2.0, 3.0])["ci_high"], 4)
-        3.6861
+        3.6859
     """
     from scipy.stats import t as student_t
 

@@ -39,7 +39,7 @@ class GreedyHJBPolicy:
     Examples:
         >>> from oversight_rl.analysis.evaluator import Evaluator  # doctest: +SKIP
         >>> policy = GreedyHJBPolicy(hjb, networks)  # doctest: +SKIP
-        >>> records = Evaluator(params, paths=4096).run(policy)  # doctest: +SKIP
+        >>> records = Evaluator(EnvSpec(params), paths=4096).run(policy)  # doctest: +SKIP
     """
 
     def __init__(

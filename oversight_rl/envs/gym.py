@@ -32,8 +32,9 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 
+from oversight_rl.checks import check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env, torch_dtype
-from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams
+from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI, HUMAN, initial_regimes
 
@@ -182,7 +183,7 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         recommender: NominalRecommender | None = None,
         path_id: int = 0,
     ) -> None:
-        self.params = params if params is not None else ModelParams()
+        self.params = as_params(params)  # a ModelParams, or a dict of its fields
         self.path_id = int(path_id)
         self._env = _make_env(
             self.params, 1, initial_regime, filters, dtype, recommender,
@@ -204,6 +205,8 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             options: may hold ``initial_regime`` (0 or 1), kept for later resets.
         """
         options = _reset_options(options, ("initial_regime",))
+        if seed is not None:
+            seed = check_seed("seed", seed)
         super().reset(seed=seed)
         if seed is not None or not self._seeded:
             self._env.set_seed(seed if seed is not None else int(self.np_random.integers(2**32)))
@@ -297,7 +300,7 @@ class TurbulentOversightVectorEnv(VectorEnv):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
-        self.params = params if params is not None else ModelParams()
+        self.params = as_params(params)  # a ModelParams, or a dict of its fields
         self._env = _make_env(
             self.params, self.num_envs, initial_regime, filters, dtype, recommender, device=device
         )
@@ -325,7 +328,7 @@ class TurbulentOversightVectorEnv(VectorEnv):
             raise TypeError(
                 f"seed must be one int for all paths (common random numbers), got {seed!r}"
             )
-        super().reset(seed=None if seed is None else int(seed))
+        super().reset(seed=None if seed is None else check_seed("seed", seed))
         if seed is not None or not self._seeded:
             self._env.set_seed(int(seed) if seed is not None else int(self.np_random.integers(2**32)))
             self._seeded = True

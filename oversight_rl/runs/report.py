@@ -58,7 +58,7 @@ def final_report(
         "paths": settings.eval.paths,
         "seed": settings.eval.seed,
         "starts": list(settings.eval.starts),
-        "progress": settings.eval.progress,
+        "progress": settings.eval.progress and settings.progress,  # progress=false: no bars
     }
     policy = load_policy(result.best_checkpoint)
     evaluator = Evaluator(spec, filters=policy.filters, **common)

@@ -12,7 +12,7 @@ selected), rewritten whenever the development value improves. Both are written a
 (temporary file, then rename).
 
     >>> policy = load_policy("outputs/train/hawkes_ppo/<date>")  # doctest: +SKIP
-    >>> Evaluator(params, paths=4096, filters=policy.filters).run(policy)  # doctest: +SKIP
+    >>> Evaluator(EnvSpec(), paths=4096, filters=policy.filters).run(policy)  # doctest: +SKIP
 """
 
 from __future__ import annotations
