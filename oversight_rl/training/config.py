@@ -173,6 +173,13 @@ def check_comparable(folder: Path, paths: int) -> None:
         )
 
 
+def _flag(name: str, value) -> bool:
+    """A true/false setting of the top level (which has no schema to type it)."""
+    if not isinstance(value, bool):
+        raise TypeError(f"{name}={value!r} is invalid; allowed: true, false")
+    return value
+
+
 def check_train_config(cfg: DictConfig) -> TrainSettings:
     """Turn a composed training config into typed settings, at start-up.
 
@@ -230,5 +237,5 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
         **intervals,
         threads=threads,
         kernel_threads=kernel_threads,
-        progress=bool(cfg.get("progress", True)),
+        progress=_flag("progress", cfg.get("progress", True)),
     )
