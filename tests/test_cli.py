@@ -125,7 +125,7 @@ def test_ctrl_c_during_training_prints_one_line_and_records_the_interruption(tmp
             if not line:
                 break
             out.append(line)
-            if "writing to the run folder" in line:
+            if "development evaluation at 0 transitions" in line:  # training has begun
                 break
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)

@@ -153,7 +153,7 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
     # the sensitivity configuration is recorded in both files (baseline multipliers here)
     assert info["configuration"] == "baseline"
     assert json.loads((run / "summary.json").read_text())["configuration"] == "baseline"
-    assert [h["transitions"] for h in info["dev_history"]] == [4096, 8192]
+    assert [h["transitions"] for h in info["dev_history"]] == [0, 4096, 8192]
     best = max(info["dev_history"], key=lambda h: h["value"])
     assert info["best_transitions"] == best["transitions"]
     assert (
@@ -175,7 +175,8 @@ def test_smoke_training_of_hawkes_ppo_from_the_command_line(tmp_path):
     assert "| Hawkes-PPO |" in table and "| Pure AI |" in table
     assert f"| Hawkes-PPO | 8,192 | {best['transitions']:,} | {best['value']:.3f} |" in table
     train_csv = (run / "metrics" / "train.csv").read_text().splitlines()
-    assert len(train_csv) == 5 and "loss_objective" in train_csv[0]
+    # 128 decisions, less than one 160-decision episode: one log, after the last round
+    assert len(train_csv) == 2 and "loss_objective" in train_csv[0]
     assert {"simulation", "policy", "update", "dev_eval"} <= set(info["training_seconds"])
 
 

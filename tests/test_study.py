@@ -417,7 +417,7 @@ def test_resume_auto_lets_a_multirun_span_sessions(tmp_path):
     assert second.returncode == 0, second.stdout[-3000:] + second.stderr[-3000:]
     info = json.loads((job / "run_info.json").read_text())
     assert info["status"] == "finished" and info["transitions"] == 128
-    assert [h["transitions"] for h in info["dev_history"]] == [64, 128]
+    assert [h["transitions"] for h in info["dev_history"]] == [0, 64, 128]
     assert len(list((job / ".hydra").glob("resume-*"))) == 1  # the first start's .hydra kept
     assert "resuming after 64 transitions" in (job / "train.log").read_text()
     summary = (job / "summary.json").read_bytes()
