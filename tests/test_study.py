@@ -390,13 +390,17 @@ def test_a_multirun_of_two_configurations_gives_the_table(launcher, tmp_path):
     assert {r["start"] for r in contrasts} == {"ai_start", "human_start"}
     assert all(r["configuration"] == "excitation_1.5" for r in contrasts)
     problems = "\n".join(study.problems)
+    # the command line chose two configurations: the study expects those (the README's example
+    # exits 0); --expect all still names the other nine
+    assert "MISSING" not in problems
+    every = "\n".join(load_study(sweep, expect="all").problems)
     for name in set(EXPECTED) - {"baseline", "excitation_1.5", "switch_fee_2"}:
-        assert f"MISSING configuration {name}" in problems  # experiment=sensitivity: all 11
+        assert f"MISSING configuration {name}" in every
     if launcher == "local":
         assert "FAILED job 2_switch_fee_2_seed0 (switch_fee_2, seed 0)" in problems
         assert "2_switch_fee_2_seed0" in written["table.md"].read_text()
     else:
-        assert "MISSING configuration switch_fee_2" in problems
+        assert "MISSING configuration switch_fee_2" in every
 
 
 def test_resume_auto_lets_a_multirun_span_sessions(tmp_path):

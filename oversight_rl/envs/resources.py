@@ -80,7 +80,7 @@ def check_memory(params: ModelParams, paths: int, name: str, dtype: torch.dtype 
             f"more than the {available / 1e9:.1f} GB available; allowed: at most "
             f"{params.horizon * available / tables:.4g} at this microstep"
         )
-    per_path = BYTES_PER_PATH[dtype.itemsize]
+    per_path = BYTES_PER_PATH.get(getattr(dtype, "itemsize", 8), BYTES_PER_PATH[8])
     need = tables + int(paths) * per_path
     if need > available:
         fit = max((available - tables) // per_path, 0)
