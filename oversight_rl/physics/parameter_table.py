@@ -91,6 +91,9 @@ DESCRIPTIONS: dict[str, str] = {
     "excitation_scale": "`s_A`: excitation multiplier, `A = s_A A0`",
     "human_cost_scale": "`s_c`: Human fixed-cost multiplier, `k0 -> s_c k0`",
     "switch_fee_scale": "`s_K`: switch-fee multiplier, `chi -> s_K chi`",
+    # checks
+    "allow_explosive": "accept an explosive incident process (branching ratio `>= 1`), for "
+    "studies of the thinning bound; refused otherwise",
 }
 
 
