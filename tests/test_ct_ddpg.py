@@ -584,8 +584,9 @@ def test_regime_networks_start_tied_with_zero_filter_weights_then_train_apart():
     """At initialisation the two regime networks of the actor, the value and the rate network
     are identical copies whose first-layer weights on the 40 filter columns are zero (and only
     there); after three gradient steps on segments of both regimes with non-zero filter
-    columns, every filter weight of every network has moved and the regimes differ."""
-    learner = _learner()
+    columns, every filter weight of every network has moved and the regimes differ (the actor
+    without its default wait for the critic)."""
+    learner = _learner(config=CTDDPGConfig(**SMALL, actor_delay_updates=0))
     for name, routed in _routed(learner).items():
         first = _first_layer(routed.networks[0])
         assert _same_networks(routed.networks[0], routed.networks[1]), name
@@ -601,6 +602,30 @@ def test_regime_networks_start_tied_with_zero_filter_weights_then_train_apart():
         for r, net in enumerate(routed.networks):
             assert bool(_first_layer(net).weight[:, FILTERS].ne(0).all()), (name, r)
         assert not _same_networks(routed.networks[0], routed.networks[1]), name
+
+
+def _snapshot(params) -> dict[str, torch.Tensor]:
+    return {k: v.detach().clone() for k, v in params.flatten_keys(".").items()}
+
+
+def test_the_rate_starts_flat_and_the_actor_waits_for_the_critic():
+    """Defaults: the rate network's output layer is zero, so every advantage of the first batch
+    is zero; for ``actor_delay_updates`` updates the actor stays bit-identical while value and
+    rate move; the update after them moves the actor."""
+    learner = _learner(config=CTDDPGConfig(**SMALL, actor_delay_updates=3))
+    assert CTDDPGConfig().rate_output_gain == 0.0 and CTDDPGConfig().actor_delay_updates == 1536
+    batch = _segment_batch(dtype=torch.float32)
+    assert learner.loss(batch.clone())["advantage"].item() == 0.0
+    actor = _snapshot(learner.loss.actor_network_params)
+    critic = _snapshot(learner.loss.rate_network_params)
+    for k in range(4):
+        learner.gradient_step(batch.clone())
+        learner.updates += 1  # as OffPolicyLearner.update counts them
+        moved = any(not torch.equal(v, actor[key])
+                    for key, v in _snapshot(learner.loss.actor_network_params).items())
+        assert moved == (k == 3), k
+    assert any(not torch.equal(v, critic[key])
+               for key, v in _snapshot(learner.loss.rate_network_params).items())
 
 
 @pytest.mark.parametrize(("action", "effort"), [(0.35, 0.45), (0.2, 0.7)])

@@ -56,7 +56,8 @@ class CTDDPGConfig(DDPGConfig):
     action and effort centres (they replace ``model.action_init`` and ``model.effort_init``,
     which must then stay at their defaults), the orthogonal gain of the rate network's output
     layer (0: a flat start) and the number of updates of value and rate before the actor's
-    first step."""
+    first step. The rate network starts flat and the actor waits for 1,536 updates (the first
+    development interval), chosen on development paths (outputs/reports/tuning)."""
 
     name: str = "hawkes_ct_ddpg"
     label: str = "Hawkes-CT-DDPG"
@@ -65,8 +66,8 @@ class CTDDPGConfig(DDPGConfig):
     segment_max: int = 20
     action_init: float = 0.35
     effort_init: float = 0.45
-    rate_output_gain: float = 1.0
-    actor_delay_updates: int = 0
+    rate_output_gain: float = 0.0
+    actor_delay_updates: int = 1536
 
     def __post_init__(self) -> None:
         super().__post_init__()

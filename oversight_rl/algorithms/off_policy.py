@@ -57,15 +57,15 @@ class OffPolicyConfig(AlgoConfig):
 
     One vector step per update round (``rollout_decisions = 1``); a replay of ``buffer_size``
     transitions; ``warmup_steps`` vector steps of uniform controls before the first update; then
-    ``updates_per_step`` minibatch updates per vector step; Polyak rate ``tau``; discount
-    ``gamma`` (1: terminal masking only).
+    ``updates_per_step`` minibatch updates per vector step; Polyak rate ``tau`` (0.05, chosen on
+    development paths: outputs/reports/tuning); discount ``gamma`` (1: terminal masking only).
     """
 
     rollout_decisions: int = 1
     buffer_size: int = 262_144
     warmup_steps: int = 32
     updates_per_step: int = 2
-    tau: float = 0.005
+    tau: float = 0.05
     gamma: float = 1.0
 
     def __post_init__(self) -> None:
