@@ -21,7 +21,7 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
 COLUMNS = ("human_share", "switch_rate_mean", "human_action_mean", "human_effort_mean")
 
@@ -60,8 +60,8 @@ def main(sweep: Path, out: Path) -> None:
         writer.writeheader()
         writer.writerows({k: r[k] for k in fields} for r in runs)
     lines = [
-        "| job | dev at 0 | dev at 2.1 M | best (at) | AI / Human start at 2.1 M "
-        "| critic value / MC return-to-go | Human share | nu | a, e (Human) |",
+        ("| job | dev at 0 | dev at 2.1 M | best (at) | AI / Human start at 2.1 M "
+         "| critic value / MC return-to-go | Human share | nu | a, e (Human) |"),
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
     for r in runs:
