@@ -122,7 +122,7 @@ def test_burst_needs_three_incidents_within_one_time_unit(evaluator):
     assert not records["burst"][records["incidents"] < 3].any()
 
 
-def test_compare_assembles_the_method_comparison(tmp_path):
+def test_compare_assembles_the_method_comparison(tmp_path, capsys):
     for policy in ("pure_ai", "constant"):
         evaluate(_compose([f"policy={policy}", "eval.paths=16", "eval.progress=false"]),
                  tmp_path / policy)
@@ -133,8 +133,11 @@ def test_compare_assembles_the_method_comparison(tmp_path):
     assert (tmp_path / "c" / "method_comparison.png").stat().st_size > 0
     assert not (tmp_path / "c" / "development_curves.png").exists()  # no training run
     evaluate(_compose(["policy=constant", "eval.paths=8", "eval.progress=false"]), tmp_path / "few")
-    with pytest.raises(SystemExit, match="different numbers of paths"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
         compare([str(tmp_path / "pure_ai"), str(tmp_path / "few"), "--out", str(tmp_path / "d")])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "error: compare: " in err and "different numbers of paths" in err
 
 
 def test_compare_reports_the_development_curve_and_selection_of_training_runs(tmp_path):
