@@ -180,6 +180,24 @@ def test_episode_terminates_at_the_horizon(recommender):
     env.step(actions[0])  # a reset makes the env steppable again
 
 
+def test_compiled_microsteps_follow_the_eager_env(recommender):
+    """``microstep="compiled"`` (the fast single env): two and a half episodes under random
+    controls, the same regimes, counts and episode ends, the rest to float32 rounding."""
+    pytest.importorskip("numba")
+    env = TurbulentOversightGymEnv(BUSY, recommender=recommender)
+    actions = random_actions(env, 25, 3)
+    eager = single_stream(env, 4, actions)
+    fast = single_stream(
+        TurbulentOversightGymEnv(BUSY, recommender=recommender, microstep="compiled"), 4, actions
+    )
+    discrete = [2, 3 + 2 * BUSY.n_filters, 4 + 2 * BUSY.n_filters]  # I, N^S, N^A
+    np.testing.assert_array_equal(fast["obs"][:, discrete], eager["obs"][:, discrete])
+    np.testing.assert_array_equal(fast["terminated"], eager["terminated"])
+    assert eager["obs"][:, discrete[1:]].max() > 0  # incidents happened
+    for key in ("obs", "reward", "intensity", "components"):
+        np.testing.assert_allclose(fast[key], eager[key], rtol=1e-4, atol=1e-4, err_msg=key)
+
+
 def test_same_seed_same_path_and_reset_continues(recommender):
     episode = random_actions(TurbulentOversightGymEnv(BUSY, recommender=recommender), 10, 5)
     actions = np.concatenate([episode, episode])

@@ -52,8 +52,11 @@ def _make_env(
     recommender: NominalRecommender | None,
     path_ids: torch.Tensor | None = None,
     device: str = "cpu",
+    microstep: str = "eager",
 ) -> TransformedEnv:
-    spec = EnvSpec(params, torch_dtype(dtype, "dtype"), device, recommender=recommender)
+    spec = EnvSpec(
+        params, torch_dtype(dtype, "dtype"), device, recommender=recommender, microstep=microstep
+    )
     regimes = initial_regimes(initial_regime, batch_size)
     return make_env(spec, batch_size, regimes, filters=filters, path_ids=path_ids)
 
@@ -161,6 +164,9 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         recommender: a prebuilt nominal recommender (built or loaded from its cache if None).
         path_id: the path's noise identity (path ``i`` of :class:`TurbulentOversightVectorEnv`
             under the same seed and actions is this env with ``path_id=i``).
+        microstep: ``"eager"`` or ``"compiled"`` (numba, ``.[fast]``: the interval in one
+            compiled call, several times faster for one path; equal to rounding, not bit for
+            bit, see :class:`~oversight_rl.physics.Simulator`).
 
     Examples:
         >>> env = TurbulentOversightGymEnv(ModelParams(horizon=0.5))
@@ -182,12 +188,13 @@ class TurbulentOversightGymEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         dtype: str | torch.dtype = "float32",
         recommender: NominalRecommender | None = None,
         path_id: int = 0,
+        microstep: str = "eager",
     ) -> None:
         self.params = as_params(params)  # a ModelParams, or a dict of its fields
         self.path_id = int(path_id)
         self._env = _make_env(
             self.params, 1, initial_regime, filters, dtype, recommender,
-            path_ids=torch.tensor([self.path_id]),
+            path_ids=torch.tensor([self.path_id]), microstep=microstep,
         )
         self.observation_space = _observation_box(self._env, self.params)
         self.action_space = _action_box(self._env)
@@ -274,6 +281,7 @@ class TurbulentOversightVectorEnv(VectorEnv):
         dtype: simulator and observation dtype, ``"float32"`` or ``"float64"`` (or torch dtype).
         recommender: a prebuilt nominal recommender (built or loaded from its cache if None).
         device: torch device of the simulator.
+        microstep: ``"eager"`` or ``"compiled"`` (as for :class:`TurbulentOversightGymEnv`).
 
     Examples:
         >>> envs = TurbulentOversightVectorEnv(4, ModelParams(horizon=0.5))
@@ -296,13 +304,15 @@ class TurbulentOversightVectorEnv(VectorEnv):
         dtype: str | torch.dtype = "float32",
         recommender: NominalRecommender | None = None,
         device: str = "cpu",
+        microstep: str = "eager",
     ) -> None:
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.params = as_params(params)  # a ModelParams, or a dict of its fields
         self._env = _make_env(
-            self.params, self.num_envs, initial_regime, filters, dtype, recommender, device=device
+            self.params, self.num_envs, initial_regime, filters, dtype, recommender,
+            device=device, microstep=microstep,
         )
         self.single_observation_space = _observation_box(self._env, self.params)
         self.single_action_space = _action_box(self._env)

@@ -254,10 +254,11 @@ class TurbulentOversightEnv(EnvBase):
         action = action.detach().to(self.dtype)
         spec = self.action_spec
         low, high = self._action_box
-        # one pass for each column's extremes (a NaN makes them NaN, which compares False)
-        smallest, largest = torch.aminmax(action, dim=0)
-        if not bool(((smallest >= low) & (largest <= high)).all()):
-            bad = ~((action >= low) & (action <= high))  # NaN compares False: flagged too
+        # elementwise comparisons, not torch.aminmax: aminmax opens an OpenMP parallel region
+        # even for one path, a thread wake-up per step (milliseconds on a busy machine)
+        inside = (action >= low) & (action <= high)  # NaN compares False: flagged too
+        if not bool(inside.all()):
+            bad = ~inside
             column = int(bad.any(0).nonzero()[0])
             lo, hi = float(spec.space.low[..., column].min()), float(spec.space.high[..., column].max())
             values = action[..., column][bad[..., column]]
