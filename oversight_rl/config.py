@@ -15,6 +15,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
 from oversight_rl.analysis.evaluator import EvalConfig
+from oversight_rl.analysis.maps import MapConfig
 from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.runs.folder import RESOLVERS
 
@@ -58,3 +59,4 @@ def register_configs() -> None:
             cs.store(group=group, name=name, node=node)
     cs.store(group=f"{SCHEMAS}/benchmark", name="benchmark", node=BenchmarkConfig)
     cs.store(group="solve", name="default", node=SolveConfig)
+    cs.store(group="maps", name="default", node=MapConfig)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import csv
 import functools
 import json
 import math
@@ -134,6 +135,15 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
 
 def write_json(path: Path, data) -> None:
     path.write_text(json.dumps(_plain(data), indent=2, allow_nan=False) + "\n")
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` as a CSV table, the columns in the order they first appear."""
+    columns = list(dict.fromkeys(key for row in rows for key in row))
+    with Path(path).open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
 
 
 @functools.cache

@@ -193,6 +193,11 @@ class PolicyObservation(Transform):
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
 
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The observation of a tensordict that holds the pieces (outside an env: states built
+        by hand, stored trajectories)."""
+        return self._call(tensordict)
+
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch = observation_spec.shape
         size, dtype = 0, None

@@ -1,0 +1,190 @@
+"""Command line: delegation maps of a policy, beside the oracle's, and where it loses value.
+
+    python -m oversight_rl.maps checkpoint=outputs/reports/hawkes_ppo/best.pt \\
+        oracle=outputs/reports/oracle
+    python -m oversight_rl.maps policy=dgm policy.run_dir=outputs/reports/oracle   # the oracle alone
+    python -m oversight_rl.maps checkpoint=<best.pt> maps.times=[2,6] maps.loads=6
+
+The run folder (``outputs/maps/<policy>/<date>``) receives, for the policy and (with
+``oracle=<solve folder>``, solved for the same ``env.params``) the oracle:
+
+* ``figures/<regime>_<control>.png``: ``nu`` in each regime and the Human's action and effort
+  over ``(X, k)`` at each of ``maps.times``, the policy beside the oracle and their difference;
+* ``maps.csv`` (every map value), ``rule.csv`` (the take-back and hand-back thresholds per
+  ``(t, X)`` and their agreement);
+* with an oracle, ``shortfall.csv``, ``disagreement.csv`` and ``figures/shortfall.png``: the
+  paired objective difference (policy minus oracle) on ``eval.paths`` common-noise paths per
+  start, binned by the largest load at which the two disagree on a path, and the share of
+  decisions that disagree at each load;
+* ``summary.json`` (the policy's statistics on those paths), ``table.md`` and
+  ``run_info.json``, as every command.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.utils import instantiate
+from omegaconf import DictConfig
+
+from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
+from oversight_rl.analysis.map_figures import plot_map, plot_shortfall
+from oversight_rl.analysis.maps import (
+    REGIMES,
+    DelegationMap,
+    MapConfig,
+    agreement,
+    delegation_map,
+    map_rows,
+    rule_rows,
+)
+from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, shortfall
+from oversight_rl.analysis.stats import format_table
+from oversight_rl.analysis.study import configuration_label
+from oversight_rl.checks import structured
+from oversight_rl.cli import entry_point
+from oversight_rl.config import register_configs
+from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.hydra_cli import hydra_errors
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI, HUMAN
+from oversight_rl.physics.simulator import Simulator
+from oversight_rl.run_folder import write_csv, write_json
+from oversight_rl.runs.finish import finish
+from oversight_rl.runs.folder import announce, claim
+from oversight_rl.threads import use_threads
+
+register_configs()
+log = logging.getLogger(__name__)
+FIGURES = ((AI, "switch_rate"), (HUMAN, "switch_rate"), (HUMAN, "action"), (HUMAN, "effort"))
+
+
+def load_oracle(run_dir: str, params: ModelParams):
+    """The oracle's greedy policy from a solve folder, refused unless it was solved for
+    ``params`` (a map beside it would compare two models)."""
+    from oversight_rl.dgm.checkpoint import load_solved  # the DGM stack only if needed
+    from oversight_rl.dgm.greedy import GreedyHJBPolicy
+
+    hjb, values, spec, _ = load_solved(run_dir)
+    if spec.benchmark != "oracle":
+        raise ValueError(f"oracle={run_dir} holds the {spec.benchmark} benchmark; allowed: a "
+                         "solve folder of benchmark=oracle")
+    if hjb.params != params:
+        mine, theirs = params.to_dict(), hjb.params.to_dict()
+        differ = [f"{k}={mine[k]} (oracle: {theirs[k]})" for k in mine if mine[k] != theirs[k]]
+        raise ValueError(f"oracle={run_dir} was solved for other parameters: env.params."
+                         f"{', '.join(differ)}; allowed: the oracle of the same env.params")
+    return GreedyHJBPolicy(hjb, values)
+
+
+def write_maps(run_dir: Path, maps: list[DelegationMap], params: ModelParams) -> list[Path]:
+    """``maps.csv``, ``rule.csv`` and one figure per regime and control."""
+    write_csv(run_dir / "maps.csv", [row for m in maps for row in map_rows(m)])
+    write_csv(run_dir / "rule.csv", rule_rows(maps))
+    return [plot_map(maps, regime, control, params,
+                     run_dir / "figures" / f"{REGIMES[regime].lower()}_{control}.png")
+            for regime, control in FIGURES]
+
+
+def rule_table(maps: list[DelegationMap]) -> str:
+    """Markdown: each map's take-back and hand-back thresholds at each time, per ``X``."""
+    config = maps[0].config
+    lines = []
+    for kind in ("take_back", "hand_back"):
+        lines += [f"{kind.replace('_', '-')} threshold k (-1: none on the grid)", "",
+                  "| method | t | " + " | ".join(f"{x:g}" for x in config.qualities) + " |",
+                  "| --- | --- |" + " --- |" * len(config.qualities)]
+        for m in maps:
+            rule = m.rule()[kind]
+            for i, t in enumerate(config.times):
+                lines.append(f"| {m.name} | {t:g} | "
+                             + " | ".join(str(int(v)) for v in rule[i]) + " |")
+        lines.append("")
+    if len(maps) == 2:
+        share = agreement(*maps)
+        lines.append(f"agreement over the (t, X) grid: take-back {share['take_back']:.3f}, "
+                     f"hand-back {share['hand_back']:.3f}; switch decisions over (t, regime, "
+                     f"k, X): {share['switch_decision']:.3f}")
+    return "\n".join(lines)
+
+
+def shortfall_table(shortfalls: dict[str, Shortfall]) -> str:
+    lines = [("| start | largest disagreement load k | paths | share | mean difference [90% CI] "
+              "| contribution |"), "| --- | --- | --- | --- | --- | --- |"]
+    for s in shortfalls.values():
+        for r in s.rows():
+            lines.append(f"| {r['start']} | {r['disagreement_k']} | {r['paths']} | "
+                         f"{r['share']:.3f} | {r['mean_difference']:+.3f} [{r['ci_low']:+.3f}, "
+                         f"{r['ci_high']:+.3f}] | {r['contribution']:+.3f} |")
+    return "\n".join(lines)
+
+
+def maps(cfg: DictConfig, run_dir: Path) -> dict:
+    """Draw the configured policy's maps (beside the oracle's, with ``oracle=``), evaluate it
+    on the common-noise paths and write the run folder; returns the policy's summary."""
+    claim(run_dir)
+    grid: MapConfig = structured(MapConfig, cfg.maps, "maps")
+    settings: EvalConfig = structured(EvalConfig, cfg.eval, "eval")
+    spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
+    grid.check(spec.params)
+    use_threads(cfg.get("threads"), cfg.get("kernel_threads"))
+    if cfg.get("checkpoint"):
+        from oversight_rl.training.checkpoint import load_policy  # training stack only if needed
+
+        policy = load_policy(cfg.checkpoint)
+    else:
+        policy = instantiate(cfg.policy)
+    oracle = load_oracle(cfg.oracle, spec.params) if cfg.get("oracle") else None
+    announce(run_dir, f"maps {policy!r}")
+    start = time.perf_counter()
+    found = [delegation_map(policy, spec, grid)]
+    if oracle is not None:
+        found.append(delegation_map(oracle, spec, grid))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_maps(run_dir, found, spec.params)
+    rules = rule_table(found)
+    log.info("take-back rule (nu > %.3f):\n%s", grid.threshold, rules)
+
+    evaluator = Evaluator(spec, paths=settings.paths, seed=settings.seed,
+                          starts=list(settings.starts), progress=settings.progress)
+    simulator = Simulator(spec.params, spec.recommender, spec.dtype)
+    loads = found[0].loads
+    if oracle is None:
+        records = evaluator.run(LoadRecorder(policy, None, loads, simulator, grid.threshold))
+        body = rules
+    else:
+        records, _, shortfalls = shortfall(evaluator, policy, oracle, loads, simulator,
+                                           grid.threshold)
+        write_csv(run_dir / "shortfall.csv", [r for s in shortfalls.values() for r in s.rows()])
+        write_csv(run_dir / "disagreement.csv",
+                  [r for s in shortfalls.values() for r in s.decision_rows()])
+        write_json(run_dir / "shortfall.json", {s: v.rows() for s, v in shortfalls.items()})
+        plot_shortfall(shortfalls, (found[0].name, found[1].name),
+                       run_dir / "figures" / "shortfall.png")
+        body = (f"{rules}\n\nPaired objective difference {found[0].name} - {found[1].name} "
+                f"on {settings.paths} common-noise paths per start (seed {settings.seed}), by "
+                f"the largest load at which the two disagree on a path:\n\n{shortfall_table(shortfalls)}")
+        log.info("shortfall against %s:\n%s", found[1].name, shortfall_table(shortfalls))
+    summary = evaluator.summarise(records)
+    table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
+    wall = time.perf_counter() - start
+    finish(run_dir, summary, settings.max_invalid_fraction, f"{body}\n\n{table}",
+           seed=settings.seed, method=found[0].name,
+           configuration=configuration_label(spec.params), wall_time_s=wall,
+           title=f"Delegation maps: {' beside '.join(m.name for m in found)}")
+    return summary
+
+
+@hydra_errors
+@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="maps")
+@entry_point
+def main(cfg: DictConfig) -> None:
+    maps(cfg, Path(HydraConfig.get().runtime.output_dir))
+
+
+if __name__ == "__main__":
+    main()
