@@ -52,16 +52,18 @@ env:
     excitation_scale: 1.0
     human_cost_scale: 1.0
     switch_fee_scale: 1.0
+    allow_explosive: false
   dtype: float32
   device: cpu
   max_reported_incidents: 8
+  microstep: eager
 eval:
   paths: 4096
   seed: 2024
   starts:
   - ai_start
   - human_start
-  progress: true
+  progress: false
   max_invalid_fraction: 0.0
   dev_paths: 1024
   dev_seed: 1
@@ -82,7 +84,7 @@ algo:
   buffer_size: 262144
   warmup_steps: 32
   updates_per_step: 2
-  tau: 0.005
+  tau: 0.05
   gamma: 1.0
   alpha_init: 0.01
   alpha_min: 1.0e-05
@@ -121,9 +123,10 @@ report:
   path_start: ai_start
   path_candidates: 64
 seed: 0
-resume: /work/runs/hawkes_sac
+resume: null
 stop_after_transitions: null
 checkpoint_interval: 786432
-log_interval: 32768
+log_episodes: 1
 progress: false
 threads: 1
+kernel_threads: null
