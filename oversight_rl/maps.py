@@ -12,6 +12,8 @@ The run folder (``outputs/maps/<policy>/<date>``) receives, for the policy and (
   over ``(X, k)`` at each of ``maps.times``, the policy beside the oracle and their difference;
 * ``maps.csv`` (every map value), ``rule.csv`` (the take-back and hand-back thresholds per
   ``(t, X)`` and their agreement);
+* without an oracle, ``loads.csv``: the policy's decisions on ``eval.paths`` common-noise paths
+  per start, by regime and load ``k`` (where its paths are);
 * with an oracle, ``shortfall.csv``, ``disagreement.csv`` and ``figures/shortfall.png``: the
   paired objective difference (policy minus oracle) on ``eval.paths`` common-noise paths per
   start, binned by the largest load at which the two disagree on a path, and the share of
@@ -42,7 +44,7 @@ from oversight_rl.analysis.maps import (
     map_rows,
     rule_rows,
 )
-from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, shortfall
+from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, decision_rows, shortfall
 from oversight_rl.analysis.stats import format_table
 from oversight_rl.analysis.study import configuration_label
 from oversight_rl.checks import structured
@@ -51,7 +53,7 @@ from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.hydra_cli import hydra_errors
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.physics.regimes import AI, HUMAN
+from oversight_rl.physics.regimes import AI, HUMAN, STARTS
 from oversight_rl.physics.simulator import Simulator
 from oversight_rl.run_folder import write_csv, write_json
 from oversight_rl.runs.finish import finish
@@ -140,7 +142,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         policy = instantiate(cfg.policy)
     oracle = load_oracle(cfg.oracle, spec.params) if cfg.get("oracle") else None
     announce(run_dir, f"maps {policy!r}")
-    start = time.perf_counter()
+    began = time.perf_counter()
     found = [delegation_map(policy, spec, grid)]
     if oracle is not None:
         found.append(delegation_map(oracle, spec, grid))
@@ -154,7 +156,12 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
     simulator = Simulator(spec.params, spec.recommender, spec.dtype)
     loads = found[0].loads
     if oracle is None:
-        records = evaluator.run(LoadRecorder(policy, None, loads, simulator, grid.threshold))
+        records, visits = {}, []
+        for start in [s for s in evaluator.starts if s in getattr(policy, "starts", STARTS)]:
+            recorder = LoadRecorder(policy, None, loads, simulator, grid.threshold)
+            records.update(evaluator.run(recorder, starts=[start]))
+            visits += decision_rows(start, recorder.decisions)
+        write_csv(run_dir / "loads.csv", visits)
         body = rules
     else:
         records, _, shortfalls = shortfall(evaluator, policy, oracle, loads, simulator,
@@ -171,7 +178,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         log.info("shortfall against %s:\n%s", found[1].name, shortfall_table(shortfalls))
     summary = evaluator.summarise(records)
     table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
-    wall = time.perf_counter() - start
+    wall = time.perf_counter() - began
     finish(run_dir, summary, settings.max_invalid_fraction, f"{body}\n\n{table}",
            seed=settings.seed, method=found[0].name,
            configuration=configuration_label(spec.params), wall_time_s=wall,

@@ -138,12 +138,18 @@ SMOKE = ["experiment=smoke", "collector.envs=16", "algo.rollout_decisions=4",
 
 
 def test_the_command_writes_maps_rule_and_shortfall_for_a_smoke_checkpoint(tmp_path):
+    small = [f"checkpoint={tmp_path / 'train'}", "eval.paths=2", "eval.progress=false",
+             "maps.qualities=[0,1.5]", "maps.loads=2", "maps.times=[1,7.5]"]
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         train(compose(config_name="train", overrides=SMOKE), tmp_path / "train")
-        cfg = compose(config_name="maps", overrides=[
-            f"checkpoint={tmp_path / 'train'}", f"oracle={ORACLE}", "eval.paths=2",
-            "eval.progress=false", "maps.qualities=[0,1.5]", "maps.loads=2",
-            "maps.times=[1,7.5]"])
+        cfg = compose(config_name="maps", overrides=[*small, f"oracle={ORACLE}"])
+        alone = compose(config_name="maps", overrides=small)
+    maps(alone, tmp_path / "alone")  # no oracle: the maps and where the paths are
+    with (tmp_path / "alone" / "loads.csv").open() as f:
+        visits = list(csv.DictReader(f))
+    for start in ("ai_start", "human_start"):  # every decision of the 2 paths, once
+        assert sum(int(v["decisions"]) for v in visits if v["start"] == start) == 2 * 160
+    assert len(list((tmp_path / "alone" / "figures").iterdir())) == 4
     run = tmp_path / "maps"
     summary = maps(cfg, run)
     assert sorted(summary) == ["ai_start", "human_start"]

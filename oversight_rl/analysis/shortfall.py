@@ -141,13 +141,22 @@ class Shortfall:
     def decision_rows(self) -> list[dict]:
         """Per regime and load ``k``: the policy's decisions there and the share on which the
         two policies' switch decisions differ."""
-        out = []
-        for regime, label in ((0, "Human"), (1, "AI")):
-            for k in range(self.decisions.shape[1]):
-                d, s = int(self.decisions[regime, k]), int(self.disagreements[regime, k])
-                out.append({"start": self.start, "regime": label, "k": k, "decisions": d,
-                            "disagree": s / d if d else float("nan")})
-        return out
+        return decision_rows(self.start, self.decisions, self.disagreements)
+
+
+def decision_rows(start: str, decisions: torch.Tensor,
+                  disagreements: torch.Tensor | None = None) -> list[dict]:
+    """Per regime and load ``k``: the decisions (``[regime, k]`` counts) and, given the
+    disagreements, the share of them on which two policies' switch decisions differ."""
+    out = []
+    for regime, label in ((0, "Human"), (1, "AI")):
+        for k in range(decisions.shape[1]):
+            d = int(decisions[regime, k])
+            row = {"start": start, "regime": label, "k": k, "decisions": d}
+            if disagreements is not None:
+                row["disagree"] = int(disagreements[regime, k]) / d if d else float("nan")
+            out.append(row)
+    return out
 
 
 def shortfall(evaluator: Evaluator, recorder_policy: Policy, reference: Policy,
