@@ -35,24 +35,25 @@ CONTROL_LABELS = {
     "switch_rate": "switching intensity nu (switches per time unit)",
 }
 LOAD_AXIS = "k: incidents of each type in (t - 1, t]"
+SHIFT = 0.07  # vertical spacing of the threshold lines of one panel (in k)
 RULE_LABELS = {"take_back": "take-back threshold: smallest k at which the AI-mode policy "
                             "takes back control",
                "hand_back": "hand-back threshold: largest k at which the Human-mode policy "
                             "hands back"}
 
 
-def held_fixed(dmap: DelegationMap) -> str:
-    """What the maps hold fixed, for the figures' footnote."""
+def held_fixed(dmap: DelegationMap, rule_line: bool = True) -> str:
+    """What the maps hold fixed, for the figures' footnote (and what the black line is)."""
     c, levels = dmap.config, dmap.loads.total_intensity.tolist()
+    line = (f".\nBlack line: encloses the cells where nu > ln 2 / {c.switch_horizon:g} = "
+            f"{c.threshold:.3f} (a switch within {c.switch_horizon:g} time unit(s) more likely "
+            "than not)." if rule_line else ".")
     return (
         f"Histories: k incidents of each type at ages (i + 1/2) {c.window:g} / k, none earlier; "
         f"counts N^S = N^A = k; error R at its mean given the history "
         f"(R = -E[M^A] sum e^(-theta0 age));\nfilters from the HawkesFilterBank recursion; "
         f"AI-mode intensity L = lambda^S + lambda^A at k = 0..{len(levels) - 1}: "
-        + ", ".join(f"{v:.2f}" for v in levels)
-        + f".\nBlack line: encloses the cells where nu > ln 2 / {c.switch_horizon:g} = "
-        f"{c.threshold:.3f} (a switch within {c.switch_horizon:g} time unit(s) more likely "
-        "than not)."
+        + ", ".join(f"{v:.2f}" for v in levels) + line
     )
 
 
@@ -133,7 +134,8 @@ def plot_map(maps: Sequence[DelegationMap], regime: int, control: str, params: M
         fig.colorbar(diff_mesh, cax=fig.add_subplot(grid[:, -1]),
                      label=f"difference ({maps[0].name} - {maps[1].name})")
     fig.suptitle(f"{label[0].upper()}{label[1:]} in {REGIMES[regime]} mode", fontsize=12)
-    fig.text(0.01, 0.01, held_fixed(maps[0]), fontsize=7.5, va="bottom")
+    fig.text(0.01, 0.01, held_fixed(maps[0], control == "switch_rate"), fontsize=7.5,
+             va="bottom")
     return _save(fig, path)
 
 
@@ -141,7 +143,8 @@ def plot_thresholds(groups: Mapping[str, Sequence[tuple[str, DelegationMap, Mapp
                     rule: str, path: Path) -> Path:
     """``rule`` (``"take_back"`` or ``"hand_back"``) against ``X``: a row per group, a column
     per time, one line per ``(label, map, line keywords)`` (``NONE`` drawn one step beyond
-    the grid: above it for the take-back, below it for the hand-back)."""
+    the grid: above it for the take-back, below it for the hand-back; the lines of a panel
+    a little apart)."""
     first = next(iter(groups.values()))[0][1]
     config, loads = first.config, first.controls.shape[2] - 1
     beyond = loads + 1 if rule == "take_back" else -1
@@ -152,10 +155,11 @@ def plot_thresholds(groups: Mapping[str, Sequence[tuple[str, DelegationMap, Mapp
     for r, (group, entries) in enumerate(groups.items()):
         for i, t in enumerate(config.times):
             ax = axes[r, i]
-            for label, dmap, style in entries:
+            for n, (label, dmap, style) in enumerate(entries):
                 k = dmap.rule()[rule][i].numpy().astype(float)
                 k[k == NONE] = beyond
-                ax.step(config.qualities, k, where="mid", label=label, **style)
+                shift = (n - (len(entries) - 1) / 2) * SHIFT  # equal thresholds stay visible
+                ax.step(config.qualities, k + shift, where="mid", label=label, **style)
             ax.set_title(f"{group}, t = {t:g}", fontsize=10)
             ax.set_yticks(ticks)
             ax.set_yticklabels([str(v) if v != beyond else "none" for v in ticks])
@@ -164,7 +168,9 @@ def plot_thresholds(groups: Mapping[str, Sequence[tuple[str, DelegationMap, Mapp
         axes[r, 0].set_ylabel("k (incidents of each type in the last time unit)", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("project quality X")
-    fig.suptitle(RULE_LABELS[rule] + f" (nu > {config.threshold:.3f})", fontsize=11)
+    fig.suptitle(RULE_LABELS[rule] + f" (nu > {config.threshold:.3f}); the lines are "
+                 f"shifted by up to {SHIFT * (max(map(len, groups.values())) - 1) / 2:.2f} so "
+                 "that equal thresholds stay visible", fontsize=10)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -177,8 +183,9 @@ def plot_shortfall(shortfalls: Mapping[str, Shortfall], names: tuple[str, str], 
     fig, axes = plt.subplots(2, len(starts), figsize=(6.2 * len(starts), 7.2), squeeze=False)
     for c, start in enumerate(starts):
         s = shortfalls[start]
-        rows = s.rows()
-        labels = [str(r["disagreement_k"]) for r in rows]
+        seen = int(max(s.decisions.sum(0).nonzero().max(), s.worst_load.max()))  # bins shown
+        rows = s.rows()[:seen + 2]
+        labels = [f"{r['disagreement_k']}\n({r['paths']})" for r in rows]
         means = np.array([r["mean_difference"] for r in rows])
         low = np.array([r["ci_low"] for r in rows])
         high = np.array([r["ci_high"] for r in rows])
@@ -186,29 +193,26 @@ def plot_shortfall(shortfalls: Mapping[str, Shortfall], names: tuple[str, str], 
         ax = axes[0, c]
         err = np.vstack([means - low, high - means])
         ax.bar(pos, np.nan_to_num(means), yerr=np.nan_to_num(err), capsize=3, color="tab:red")
-        for p, r in zip(pos, rows):
-            ax.annotate(f"{r['paths']}", (p, 0), textcoords="offset points", xytext=(0, 3),
-                        ha="center", fontsize=7)
         ax.axhline(0.0, color="black", linewidth=0.8)
-        ax.set_xticks(pos, labels)
-        ax.set_xlabel("largest load k at which the switch decisions disagree on the path "
-                      "(never: they always agree)", fontsize=9)
+        ax.set_xticks(pos, labels, fontsize=8)
+        ax.set_xlabel("largest load k at which they disagree on the path (paths)", fontsize=9)
         ax.set_ylabel(f"objective {names[0]} - {names[1]} (mean, 90% CI)", fontsize=9)
         total = float(s.difference.mean())
         ax.set_title(f"{START_LABELS.get(start, start)}: {len(s.difference)} paired paths, "
                      f"mean difference {total:+.3f}", fontsize=10)
         ax = axes[1, c]
         width = 0.4
-        k = np.arange(s.decisions.shape[1])
+        k = np.arange(seen + 1)
         for offset, (regime, label) in zip((-width / 2, width / 2), REGIMES.items()):
-            d = s.decisions[regime].numpy()
-            share = np.where(d > 0, s.disagreements[regime].numpy() / np.maximum(d, 1), np.nan)
+            d = s.decisions[regime, :seen + 1].numpy()
+            share = s.disagreements[regime, :seen + 1].numpy() / np.maximum(d, 1)
             ax.bar(k + offset, np.nan_to_num(share), width, label=f"{label} mode")
             for kk, dd in zip(k, d):
                 ax.annotate(f"{dd}", (kk + offset, 0), textcoords="offset points",
                             xytext=(0, 3), ha="center", fontsize=6, rotation=90)
         ax.set_xticks(k)
-        ax.set_xlabel("load k of the decision (nearest canonical history by AI-mode intensity)")
+        ax.set_xlabel("load k of the decision (nearest canonical history by AI-mode "
+                      "intensity)", fontsize=9)
         ax.set_ylabel("share of decisions that disagree", fontsize=9)
         ax.set_ylim(0, 1)
         ax.legend(fontsize=8)
