@@ -52,6 +52,7 @@ env:
     excitation_scale: 1.0
     human_cost_scale: 1.0
     switch_fee_scale: 1.0
+    allow_explosive: false
   dtype: float32
   device: cpu
   max_reported_incidents: 8
@@ -83,7 +84,7 @@ algo:
   buffer_size: 262144
   warmup_steps: 32
   updates_per_step: 2
-  tau: 0.005
+  tau: 0.05
   gamma: 1.0
   noise_start: 0.25
   noise_end: 0.05
@@ -92,6 +93,8 @@ algo:
   segment_max: 20
   action_init: 0.35
   effort_init: 0.45
+  rate_output_gain: 0.0
+  actor_delay_updates: 1536
 model:
   hidden:
   - 128
@@ -124,9 +127,10 @@ report:
   path_start: ai_start
   path_candidates: 64
 seed: 0
-resume: /work/runs/ct_ddpg
+resume: null
 stop_after_transitions: null
 checkpoint_interval: 786432
-log_interval: 32768
+log_episodes: 1
 progress: false
 threads: 1
+kernel_threads: null
