@@ -39,13 +39,14 @@ def config_groups() -> str:
 
 
 def register_configs() -> None:
-    """Register the schemas of every group of ``train``, ``evaluate`` and ``solve``, and the
-    resolvers their run folders use (:mod:`oversight_rl.runs.folder`)."""
+    """Register the schemas of every group of ``train``, ``evaluate``, ``solve`` and
+    ``calibrate``, and the resolvers their run folders use (:mod:`oversight_rl.runs.folder`)."""
     for name, resolver in RESOLVERS.items():
         if not OmegaConf.has_resolver(name):
             OmegaConf.register_new_resolver(name, resolver, use_cache=True)  # one folder a run
     if not OmegaConf.has_resolver("oversight_rl.config_groups"):
         OmegaConf.register_new_resolver("oversight_rl.config_groups", config_groups)
+    from oversight_rl.calibration.fit import CalibrationConfig
     from oversight_rl.dgm.config import BenchmarkConfig, SolveConfig
     from oversight_rl.training.config import training_schemas
 
@@ -60,3 +61,4 @@ def register_configs() -> None:
     cs.store(group=f"{SCHEMAS}/benchmark", name="benchmark", node=BenchmarkConfig)
     cs.store(group="solve", name="default", node=SolveConfig)
     cs.store(group="maps", name="default", node=MapConfig)
+    cs.store(group="calibration", name="default", node=CalibrationConfig)

@@ -71,14 +71,27 @@ class KernelFit:
 
 def fit_kernel(params: ModelParams) -> KernelFit:
     """Fit the mixture weights for ``params`` (cached on the parameters that matter)."""
+    return fit_shape(params, params.kernel_rho, params.kernel_beta)
+
+
+def fit_shape(params: ModelParams, rho: float, beta: float) -> KernelFit:
+    """The fit of the power law of shape ``(rho, beta)`` on the fit grid and filter rates of
+    ``params`` (what :func:`fit_kernel` does for ``params``' own shape; the calibration asks it
+    for the shapes its optimiser tries)."""
     points = round(params.horizon / params.kernel_fit_step) + 1
-    return _fit(
-        params.kernel_rho,
-        params.kernel_beta,
-        params.horizon,
-        points,
-        tuple(params.filter_rates.tolist()),
-    )
+    return _fit(float(rho), float(beta), params.horizon, points, tuple(params.filter_rates.tolist()))
+
+
+def fit_design(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:
+    """The fit grid ``r = 0, h, ..., T`` and the design matrix ``exp(-beta_k r)`` of the
+    least-squares fit of ``params`` (``[points]`` and ``[points, K]``)."""
+    points = round(params.horizon / params.kernel_fit_step) + 1
+    return _design(params.horizon, points, params.filter_rates)
+
+
+def _design(horizon: float, points: int, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    r = np.linspace(0.0, horizon, points)
+    return r, np.exp(-np.multiply.outer(r, rates))
 
 
 @functools.lru_cache(maxsize=64)
@@ -86,9 +99,8 @@ def _fit(
     rho: float, beta: float, horizon: float, points: int, rates: tuple[float, ...]
 ) -> KernelFit:
     rates_arr = np.asarray(rates)
-    r = np.linspace(0.0, horizon, points)
+    r, design = _design(horizon, points, rates_arr)
     target = power_law_kernel(r, rho, beta)
-    design = np.exp(-np.multiply.outer(r, rates_arr))
     weights, _ = nnls(design, target, maxiter=50 * len(rates_arr))
     error = design @ weights - target
     return KernelFit(
