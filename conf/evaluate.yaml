@@ -27,6 +27,9 @@ hydra:
       ${hydra.help.footer}
   job:
     chdir: false
+  callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
+    sweep_folder:
+      _target_: oversight_rl.runs.folder.SweepFolderCheck
   # a folder of its own (<date>_2 if another run started in the same second); one that holds
   # another run is refused (oversight_rl/runs/folder.py)
   output_subdir: ${oversight_rl.output_subdir:null,${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
@@ -34,5 +37,5 @@ hydra:
     # named after the evaluated policy: outputs/evaluate/checkpoint/<date> for checkpoint=...
     dir: ${oversight_rl.unique_folder:outputs/evaluate/${oversight_rl.evaluated_name:${checkpoint},${hydra:runtime.choices.policy}}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
-    dir: outputs/multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${oversight_rl.unique_folder:outputs/multirun/evaluate/${now:%Y-%m-%d_%H-%M-%S}}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

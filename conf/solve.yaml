@@ -23,11 +23,14 @@ hydra:
       ${hydra.help.footer}
   job:
     chdir: false
+  callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
+    sweep_folder:
+      _target_: oversight_rl.runs.folder.SweepFolderCheck
   # a folder of its own (<date>_2 if another run started in the same second); one that holds
   # another run is refused (oversight_rl/runs/folder.py)
   output_subdir: ${oversight_rl.output_subdir:null,${now:%Y-%m-%d_%H-%M-%S},${hydra:runtime.output_dir}}
   run:
     dir: ${oversight_rl.unique_folder:outputs/solve/${hydra:runtime.choices.benchmark}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
-    dir: outputs/multirun/solve/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${oversight_rl.unique_folder:outputs/multirun/solve/${now:%Y-%m-%d_%H-%M-%S}}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

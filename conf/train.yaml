@@ -47,6 +47,9 @@ hydra:
       ${hydra.help.footer}
   job:
     chdir: false
+  callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
+    sweep_folder:
+      _target_: oversight_rl.runs.folder.SweepFolderCheck
   # resume=<run> writes into that run's folder (this attempt's composed config and overrides
   # go to <run>/.hydra/resume-<date>/; the log appends to <run>/train.log); a fresh run gets a
   # folder of its own (<date>_2 if another run started in the same second) and refuses one
@@ -55,5 +58,5 @@ hydra:
   run:
     dir: ${oversight_rl.resume_folder:${resume},outputs/train/${algo.name}/${now:%Y-%m-%d_%H-%M-%S}}
   sweep:
-    dir: outputs/multirun/train/${now:%Y-%m-%d_%H-%M-%S}
+    dir: ${oversight_rl.unique_folder:outputs/multirun/train/${now:%Y-%m-%d_%H-%M-%S}}
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}

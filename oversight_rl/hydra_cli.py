@@ -5,7 +5,8 @@
   exit 2 like the command's own errors, instead of Hydra's multi-line report (exit 1);
 * :func:`check_hydra_job` refuses what Hydra lets through but nothing would read: a
   ``+key=value`` override of a key that no schema knows, a mandatory value left unset;
-* :func:`one_line` is the message of any error on one line, without Hydra's decoration.
+* :func:`one_line` is the message of any error on one line, without Hydra's decoration;
+* :class:`Refused` is a refusal from a Hydra callback (which may not raise an ``Exception``).
 
 ``HYDRA_FULL_ERROR=1`` keeps Hydra's behaviour and every traceback.
 """
@@ -97,6 +98,12 @@ def _override_key_error(err: BaseException) -> str | None:
     return f"{key} is not a setting of {parent or 'the command'}{allowed}"
 
 
+class Refused(BaseException):
+    """A refusal from inside Hydra's machinery before any job starts: a callback, whose
+    ``Exception`` Hydra turns into a warning and goes on. :func:`hydra_errors` prints its
+    message as the one error line (exit 2)."""
+
+
 def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
     """Decorate a ``hydra.main`` function (see the module docstring). A multirun's failed job,
     which Hydra re-raises after the other jobs ran, is reported the same way."""
@@ -112,6 +119,9 @@ def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr, flush=True)
             raise SystemExit(EXIT_INTERRUPTED) from None
+        except Refused as err:
+            print(f"error: {err}", file=sys.stderr, flush=True)
+            raise SystemExit(EXIT_BAD_INPUT) from None
         except Exception as err:  # noqa: BLE001 - every error becomes one line
             from oversight_rl.run_folder import InvalidRunError
 
@@ -139,17 +149,15 @@ def check_hydra_job(cfg: DictConfig) -> None:
     """Refuse a ``+key=value`` (or ``++key=value``) override of a key that no schema knows and
     a mandatory value left unset (``???``). Group selections (``+experiment=seeds``) and
     ``hydra.*`` keys are Hydra's own."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-        from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.overrides_parser import OverridesParser
 
-        if not HydraConfig.initialized():
-            return
-        hc = HydraConfig.get()
-        overrides = OverridesParser.create().parse_overrides(list(hc.overrides.task))
-    except Exception:  # noqa: BLE001 - not a Hydra job
+    from oversight_rl.runs.job import current
+
+    job = current()
+    if job is None:  # not a command's Hydra job
         return
-    check_added_keys(cfg, overrides, set(hc.runtime.choices), hc.job.name)
+    overrides = OverridesParser.create().parse_overrides(list(job.overrides))
+    check_added_keys(cfg, overrides, set(job.choices), job.name)
     missing = sorted(OmegaConf.missing_keys(cfg))
     if missing:
         raise ValueError(

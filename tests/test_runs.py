@@ -9,7 +9,9 @@ run says what ran and how it was started.
 from __future__ import annotations
 
 import json
+import logging
 import os
+import re
 import shlex
 import signal
 import subprocess
@@ -20,6 +22,9 @@ from pathlib import Path
 import pytest
 import torch
 from hydra import compose, initialize_config_module
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import open_dict
+from tqdm import tqdm
 
 from oversight_rl import compare, study
 from oversight_rl.cli import entry_point
@@ -39,6 +44,12 @@ FEW = ["policy=pure_ai", "eval.paths=16", "eval.progress=false"]
 def _compose(name: str, overrides: list[str]):
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         return compose(config_name=name, overrides=overrides)
+
+
+def compose_hydra(name: str, overrides: list[str] = ()):
+    """The composed config with its ``hydra`` node, as a Hydra job of ``name`` has it."""
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        return compose(config_name=name, overrides=list(overrides), return_hydra_config=True)
 
 
 def _command(args: list[str]) -> list[str]:
@@ -116,6 +127,41 @@ def test_a_refused_start_leaves_another_runs_hydra_files_alone(tmp_path):
         "config.yaml", "hydra.yaml", "overrides.yaml"]
 
 
+def _popen(args: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen(_command(args), cwd=cwd, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+
+
+def test_two_multiruns_named_in_the_same_second_get_their_own_folders(tmp_path):
+    for command in ("train", "evaluate", "solve"):  # the default name is made unique
+        cfg = compose_hydra(command)
+        assert cfg.hydra.sweep._get_node("dir")._value().startswith(
+            "${oversight_rl.unique_folder:outputs/multirun/"), command
+    sweep = tmp_path / "sweep"
+    # the default <date> name, as two multiruns started in the same second compute it
+    named = [*FEW, "eval.seed=1,2", f"hydra.sweep.dir=${{oversight_rl.unique_folder:{sweep}}}"]
+    first = _run(["oversight_rl.evaluate", "--multirun", *named], tmp_path)
+    assert first.returncode == 0, first.stderr[-3000:]
+    before = _files(sweep)
+    second = _popen(["oversight_rl.evaluate", "--multirun", *named], tmp_path)
+    given = _popen(["oversight_rl.evaluate", "--multirun", *FEW, "eval.seed=1,3",
+                    f"hydra.sweep.dir={sweep}"], tmp_path)  # a folder given explicitly
+    _, stderr = second.communicate(timeout=300)
+    assert second.returncode == 0, stderr[-3000:]
+    _, stderr = given.communicate(timeout=300)
+    assert given.returncode == 2, stderr[-3000:]
+    refusal = (f"error: hydra.sweep.dir={sweep} already holds a multirun (multirun.yaml); its "
+               "files are not overwritten: choose another hydra.sweep.dir")
+    assert stderr.strip().splitlines() == [refusal]
+    assert _files(sweep) == before  # its multirun.yaml too
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep", "sweep_2"]
+    for folder in (sweep, tmp_path / "sweep_2"):  # each multirun's two jobs in its own folder
+        jobs = sorted(p for p in folder.iterdir() if p.is_dir())
+        assert [p.name[:2] for p in jobs] == ["0_", "1_"]
+        seeds = [json.loads((job / "run_info.json").read_text())["seed"] for job in jobs]
+        assert seeds == [1, 2] and (folder / "multirun.yaml").is_file()
+
+
 def test_reports_never_overwrite_a_run(tmp_path, finished, capsys):
     before = _files(finished)
     for main, args in ((compare.main, [str(finished)]), (study.main, [str(tmp_path)])):
@@ -155,6 +201,24 @@ def test_a_failure_after_the_start_marks_the_run_failed(tmp_path, capsys):
     info = json.loads((tmp_path / "run_info.json").read_text())
     assert info["status"] == "failed" and "broken after the start" in info["error"]
     assert "error: broken after the start" in capsys.readouterr().err
+
+
+def test_log_lines_are_written_above_the_progress_bar(capsys):
+    console = logging.StreamHandler(sys.stderr)  # a terminal's console handler
+
+    @entry_point
+    def task():
+        with tqdm(total=2, file=sys.stderr, desc="a bar") as bar:
+            bar.update(1)
+            logging.getLogger("oversight_rl.test").warning("a log line")
+            bar.update(1)
+
+    logging.getLogger().addHandler(console)
+    try:
+        task()
+    finally:
+        logging.getLogger().removeHandler(console)
+    assert "a log line" in re.split(r"[\r\n]", capsys.readouterr().err)  # not glued to the bar
 
 
 def test_sigterm_outside_training_stops_like_ctrl_c():
@@ -207,6 +271,8 @@ def test_sigterm_stops_training_resumably_and_resume_auto_finishes_it(tmp_path):
     done = _run(["oversight_rl.train", "resume=auto", "progress=false", f"hydra.run.dir={run}"],
                 tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
+    for unit in ("transition/s", "decision/s"):  # progress=false: no bar, the final ones neither
+        assert unit not in done.stdout + done.stderr
     info = json.loads((run / "run_info.json").read_text())
     assert info["status"] == "finished" and info["transitions"] == 8192
     assert f"resuming after {last['loop']['transitions']:,} transitions" in (
@@ -222,3 +288,24 @@ def test_sigterm_stops_training_resumably_and_resume_auto_finishes_it(tmp_path):
         whole = json.loads((tmp_path / "whole" / name).read_text())
         resumed.pop("commit", None), whole.pop("commit", None)
         assert resumed == whole, name
+
+
+def test_a_library_call_after_a_hydra_job_never_takes_its_settings(tmp_path, recwarn):
+    run = tmp_path / "run"
+    threads = torch.get_num_threads()
+    ended = compose_hydra("evaluate", ["policy=constant"])  # what a Hydra job leaves behind
+    with open_dict(ended):
+        ended.hydra.runtime.output_dir = str(run)  # a job that wrote this folder
+        ended.hydra.output_subdir = ".hydra"
+    kept = HydraConfig.instance().cfg
+    try:
+        assert train(_compose("train", [*SMOKE, "stop_after_transitions=2048"]), run) is None
+        HydraConfig.instance().set_config(ended)
+        train(_compose("train", [*SMOKE, f"resume={run}"]), run)
+        assert not [str(w.message) for w in recwarn if "differ from it" in str(w.message)]
+        assert json.loads((run / "run_info.json").read_text())["transitions"] == 8192
+        with pytest.raises(ValueError, match="already holds a run"):  # the job's folder: no pass
+            evaluate(_compose("evaluate", FEW), run)
+    finally:
+        HydraConfig.instance().cfg = kept
+        torch.set_num_threads(threads)

@@ -4,7 +4,10 @@ that fails leaves none behind (a run that fails after its start is marked failed
 The resolvers name Hydra's run folder and output subfolder (``conf/*.yaml``) before Hydra writes
 anything: two runs started in the same second get ``<date>`` and ``<date>_2``, and a fresh run
 pointed at a folder that holds another one (``hydra.run.dir=<run>``) writes its Hydra files to
-``.hydra/refused-<date>``, which :func:`claim` refuses and the command line removes.
+``.hydra/refused-<date>``, which :func:`claim` refuses and the command line removes. A
+multirun's folder likewise: two started in the same second get ``<date>`` and ``<date>_2``,
+and one given a folder that holds another multirun is refused before it writes
+(:class:`SweepFolderCheck`).
 """
 
 from __future__ import annotations
@@ -14,6 +17,11 @@ import json
 import logging
 import shutil
 from pathlib import Path
+
+from hydra.experimental.callback import Callback
+
+from oversight_rl.hydra_cli import Refused
+from oversight_rl.runs.job import current
 
 AUTO = "auto"  # resume=auto: continue, skip or start the run in the job's own folder
 RUN_MARKS = ("run_info.json", "summary.json", "checkpoints", ".hydra")  # what shows a run
@@ -81,6 +89,24 @@ def output_subdir(resume: str | None, stamp: str, output_dir: str) -> str:
     return f".hydra/{REFUSED}{stamp}"
 
 
+class SweepFolderCheck(Callback):
+    """A multirun (Hydra's callback, ``hydra.callbacks`` of ``conf/*.yaml``) refuses a sweep
+    folder that holds another multirun or run, whose ``multirun.yaml`` it would replace, unless
+    it continues that multirun's jobs (``resume=auto``). The default ``<date>`` folder is made
+    unique (:func:`unique_folder`); this refuses one given as ``hydra.sweep.dir``
+    (:class:`~oversight_rl.hydra_cli.Refused`: Hydra turns a callback's errors into warnings)."""
+
+    def on_multirun_start(self, config, **kwargs) -> None:
+        if config.get("resume") == AUTO:
+            return
+        sweep = Path(config.hydra.sweep.dir)
+        taken = "multirun.yaml" if (sweep / "multirun.yaml").is_file() else holds_run(sweep)
+        if taken is not None:
+            resume = ", or continue its jobs with resume=auto" if "resume" in config else ""
+            raise Refused(f"hydra.sweep.dir={sweep} already holds a multirun ({taken}); its "
+                          f"files are not overwritten: choose another hydra.sweep.dir{resume}")
+
+
 def evaluated_name(checkpoint: str | None, policy: str) -> str:
     """The folder name of an evaluation: ``checkpoint`` for a trained policy, else the policy."""
     return "checkpoint" if checkpoint else policy
@@ -95,17 +121,10 @@ RESOLVERS = {
 
 
 def hydra_dirs() -> tuple[Path, Path] | None:
-    """Hydra's run folder and its output subfolder (``.hydra``) of the current job, if any."""
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        if not HydraConfig.initialized():
-            return None
-        hc = HydraConfig.get()
-        out = Path(hc.runtime.output_dir)
-        return out, out / (hc.output_subdir or ".hydra")
-    except Exception:  # noqa: BLE001 - no Hydra job
-        return None
+    """The run folder and Hydra's output subfolder (``.hydra``) of the command's Hydra job, None
+    outside one (:mod:`oversight_rl.runs.job`)."""
+    job = current()
+    return None if job is None else (job.output_dir, job.hydra_dir)
 
 
 def claim(run_dir: Path | str, instead: str = "another hydra.run.dir") -> None:
@@ -175,13 +194,13 @@ def _close_empty_logs(folder: Path, remove: bool) -> None:
                 handler.close()
 
 
-def remove_startup_leftovers() -> bool:
+def remove_startup_leftovers(keep_folder: bool = False) -> bool:
     """Remove what Hydra created for a job that failed before its run started.
 
     A resumed or refused run loses this attempt's Hydra subfolder (a subfolder of ``.hydra``)
     and the empty log it opened; a fresh run folder goes if it holds nothing but Hydra's files
-    and empty logs, and so do the empty parent folders it created. Returns whether anything
-    went.
+    and empty logs (unless ``keep_folder``: a multirun's job, whose failure the study names),
+    and so do the empty parent folders it created. Returns whether anything went.
     """
     dirs = hydra_dirs()
     if dirs is None or announced() is not None:
@@ -194,7 +213,7 @@ def remove_startup_leftovers() -> bool:
         shutil.rmtree(hydra_dir, ignore_errors=True)
         with contextlib.suppress(OSError):
             hydra_dir.parent.rmdir()  # a .hydra of its own, empty now
-    if not out.is_dir() or not _only_startup_files(out, hydra_dir):
+    if keep_folder or not out.is_dir() or not _only_startup_files(out, hydra_dir):
         if nested:
             _close_empty_logs(out, remove=True)
         return nested

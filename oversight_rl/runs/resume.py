@@ -14,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from oversight_rl.run_folder import read_summary
 from oversight_rl.runs.folder import run_of
+from oversight_rl.runs.job import current as command_job
 from oversight_rl.training.checkpoint import load_checkpoint, resolve_checkpoint
 
 RESUME_OVERRIDABLE = ("resume", "stop_after_transitions", "progress", "threads", "kernel_threads")
@@ -23,16 +24,6 @@ log = logging.getLogger(__name__)
 def resume_command(run_dir: Path | str) -> str:
     """The command that continues ``run_dir``, with the interpreter that runs this one."""
     return shlex.join([sys.executable, "-m", "oversight_rl.train", f"resume={run_dir}"])
-
-
-def _hydra_job() -> tuple[list[str], dict[str, str]] | None:
-    """The command line's overrides and group choices of the current Hydra job, if any."""
-    from hydra.core.hydra_config import HydraConfig
-
-    if not HydraConfig.initialized():
-        return None
-    hc = HydraConfig.get()
-    return list(hc.overrides.task), dict(hc.runtime.choices)
 
 
 def _saved_choices(run_dir: Path) -> dict[str, str] | None:
@@ -112,9 +103,9 @@ def resume(cfg: DictConfig, overrides: list[str] | None = None) -> tuple[DictCon
     saved = OmegaConf.create(checkpoint["config"])
     run_dir = path.parent.parent
     choices = None
-    job = _hydra_job()
+    job = command_job()  # the command's own Hydra job, never one that ended before this call
     if overrides is None and job is not None:
-        overrides, choices = job
+        overrides, choices = list(job.overrides), job.choices
     if overrides is None:
         current = OmegaConf.to_container(cfg, resolve=True)
         ignored = [
