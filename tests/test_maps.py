@@ -166,10 +166,9 @@ def test_the_command_writes_maps_rule_and_shortfall_for_a_smoke_checkpoint(tmp_p
     with (run / "shortfall.csv").open() as f:
         bins = list(csv.DictReader(f))
     for start in ("ai_start", "human_start"):  # every path in one bin, contributions add up
-        mine = [b for b in bins if b["start"] == start]
+        every, *mine = [b for b in bins if b["start"] == start]
+        assert every["disagreement_k"] == "all" and int(every["paths"]) == 2
         assert sum(int(b["paths"]) for b in mine) == 2
         total = sum(float(b["contribution"]) for b in mine)
-        difference = [float(b["mean_difference"]) * int(b["paths"]) / 2 for b in mine
-                      if int(b["paths"])]
-        assert math.isclose(total, sum(difference), abs_tol=1e-9)
+        assert math.isclose(total, float(every["mean_difference"]), abs_tol=1e-9)
     assert (run / "table.md").read_text().startswith("Delegation maps: Hawkes-PPO beside Oracle")

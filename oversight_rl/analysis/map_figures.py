@@ -184,7 +184,7 @@ def plot_shortfall(shortfalls: Mapping[str, Shortfall], names: tuple[str, str], 
     for c, start in enumerate(starts):
         s = shortfalls[start]
         seen = int(max(s.decisions.sum(0).nonzero().max(), s.worst_load.max()))  # bins shown
-        rows = s.rows()[:seen + 2]
+        every, *rows = s.rows()[:seen + 3]
         labels = [f"{r['disagreement_k']}\n({r['paths']})" for r in rows]
         means = np.array([r["mean_difference"] for r in rows])
         low = np.array([r["ci_low"] for r in rows])
@@ -197,9 +197,9 @@ def plot_shortfall(shortfalls: Mapping[str, Shortfall], names: tuple[str, str], 
         ax.set_xticks(pos, labels, fontsize=8)
         ax.set_xlabel("largest load k at which they disagree on the path (paths)", fontsize=9)
         ax.set_ylabel(f"objective {names[0]} - {names[1]} (mean, 90% CI)", fontsize=9)
-        total = float(s.difference.mean())
-        ax.set_title(f"{START_LABELS.get(start, start)}: {len(s.difference)} paired paths, "
-                     f"mean difference {total:+.3f}", fontsize=10)
+        ax.set_title(f"{START_LABELS.get(start, start)}: {every['paths']} paired paths, mean "
+                     f"{every['mean_difference']:+.3f} [{every['ci_low']:+.3f}, "
+                     f"{every['ci_high']:+.3f}]", fontsize=10)
         ax = axes[1, c]
         width = 0.4
         k = np.arange(seen + 1)

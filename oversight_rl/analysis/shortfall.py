@@ -118,13 +118,14 @@ class Shortfall:
     invalid: int
 
     def rows(self) -> list[dict]:
-        """One row per disagreement load (``never`` first, then ``k = 0..``): paths,
-        their share, the mean paired difference with its 90% interval, and the bin's
-        contribution to the mean difference over all paths (the contributions sum to it)."""
+        """A row for all paths, then one per disagreement load (``never`` first, then
+        ``k = 0..``): paths, their share, the mean paired difference with its 90% interval,
+        and the bin's contribution to the mean difference over all paths (the bins'
+        contributions sum to it)."""
         n = len(self.difference)
         out = []
-        for k in [NEVER, *range(self.decisions.shape[1])]:
-            sel = self.worst_load == k
+        for k in ["all", NEVER, *range(self.decisions.shape[1])]:
+            sel = torch.ones(n, dtype=torch.bool) if k == "all" else self.worst_load == k
             count = int(sel.sum())
             row = {"start": self.start, "disagreement_k": "never" if k == NEVER else k,
                    "paths": count, "share": count / n}
