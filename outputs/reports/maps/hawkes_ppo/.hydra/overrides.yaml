@@ -1,0 +1,3 @@
+- checkpoint=outputs/reports/hawkes_ppo/best.pt
+- oracle=outputs/reports/oracle
+- eval.progress=false

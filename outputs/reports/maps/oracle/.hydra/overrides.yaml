@@ -1,0 +1,3 @@
+- policy=dgm
+- policy.run_dir=outputs/reports/oracle
+- eval.progress=false
