@@ -203,6 +203,10 @@ def profile_simulator(setup: _Setup, decisions: int, top: int = 15) -> dict:
     """``torch.profiler`` (CPU) of ``decisions`` raw ``Simulator.advance`` calls."""
     from torch.profiler import ProfilerActivity, profile
 
+    # Kineto (the profiler's backend) prints a "USDT: ... profiler_start" line to stderr at
+    # each start and stop unless its log level is above its trace markers' (5); read at the
+    # profiler's first start
+    os.environ.setdefault("KINETO_LOG_LEVEL", "6")
     env = setup.raw
     env.set_seed(setup.seed)
     env.reset()

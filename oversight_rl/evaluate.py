@@ -52,7 +52,6 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
         policy = load_policy(cfg.checkpoint)
     else:
         policy = instantiate(cfg.policy)
-    announce(run_dir, f"evaluate {policy!r}")
     evaluator = Evaluator(
         spec,
         paths=settings.paths,
@@ -61,6 +60,8 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
         filters=getattr(policy, "filters", True),
         progress=settings.progress,
     )
+    evaluator.check_policy(policy)  # a policy that does not fit is refused before the start
+    announce(run_dir, f"evaluate {policy!r}")
     start = time.perf_counter()
     summary = evaluator.summarise(evaluator.run(policy))
     wall = time.perf_counter() - start

@@ -228,6 +228,7 @@ def test_bench_sim_compares_the_eager_and_compiled_microsteps(tmp_path):
            "--microstep", "eager", "compiled", "--json", str(out)]
     done = subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
+    assert "USDT" not in done.stdout + done.stderr  # the profiler's backend stays quiet
     result = json.loads(out.read_text())
     rows = {(row["microstep"], row["layer"]) for row in result["results"]}
     assert rows == {(m, layer) for m in ("eager", "compiled") for layer in "abcd"}

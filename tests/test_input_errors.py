@@ -19,6 +19,8 @@ import torch
 from hydra import compose, initialize_config_module
 
 import oversight_rl.envs  # noqa: F401 - registers the Gymnasium ids
+from oversight_rl import study
+from oversight_rl.analysis.baselines import ConstantPolicy
 from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.study import _swept_configurations
 from oversight_rl.checks import SEED_MAX, check_range, structured
@@ -59,6 +61,8 @@ ONE_LINE_ERRORS = [
     ("evaluate", [*FEW, "eval.seed=4294969320"],
      "eval.seed=4294969320 is out of range; allowed: integers in [0, 4294967295]"),
     ("evaluate", [*FEW, "policy=dgm"], "policy.run_dir is not set"),
+    ("evaluate", [*FEW, "policy=constant", "policy.switch_rate=9", "env.params.switch_rate_max=2"],
+     "policy.switch_rate=9.0 is out of range; allowed: [0.0, 2.0] (env.params.switch_rate_max)"),
     ("evaluate", [*FEW, "eval.paths=200000000"], "eval.paths=200000000 needs about"),
     ("evaluate", [*FEW, "env.params.horizon=1e6"], "ModelParams.horizon=1000000.0 needs"),
     ("evaluate", [*FEW, "hydra.run.dir=/proc/oversight_rl_test"], "cannot write"),
@@ -200,6 +204,20 @@ def test_bench_train_refuses_rounds_below_one():
             timing.main(["--rounds", rounds, "experiment=smoke"])
 
 
+def test_study_refuses_one_runs_folder(tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    write_summary(run, {"ai_start": {"n_paths": 4, "invalid_paths": 0}}, 0.0)
+    with pytest.raises(SystemExit) as exit_info:
+        study.main([str(run), "--no-figures"])
+    assert exit_info.value.code == 2
+    refusal = (f"error: study: {run} is one run's folder, not a multirun folder; allowed: the "
+               "folder of a multirun (hydra.sweep.dir, e.g. outputs/multirun/train/<date>) or one "
+               "above its job folders")
+    assert capsys.readouterr().err.strip().splitlines() == [refusal]
+    assert sorted(p.name for p in run.iterdir()) == ["summary.json"]  # no study/ written
+
+
 def test_study_expects_the_configurations_its_command_line_swept(tmp_path):
     (tmp_path / "multirun.yaml").write_text(
         "hydra:\n  overrides:\n    task:\n    - experiment=sensitivity\n"
@@ -219,6 +237,11 @@ def test_library_inputs_get_messages_that_say_what_was_wrong():
     td["action"] = torch.zeros(4, 2)
     with pytest.raises(ValueError, match=r"action has shape \(4, 2\); allowed: \(4, 3\)"):
         env.step(td)
+    outside = r"policy.switch_rate=5.0 is out of range; allowed: \[0.0, 4.0\] \(env.params.s"
+    for policy, text in ((ConstantPolicy(switch_rate=5.0), outside),
+                         (ConstantPolicy(action=1.5), r"policy.action=1.5 is out of range")):
+        with pytest.raises(ValueError, match=text):
+            Evaluator(EnvSpec(), paths=2, progress=False).run(policy)
     with pytest.raises(ValueError, match=r"set_state: the state must be a dict from get_state"):
         env.set_state({"foo": 1})
     gym_env = gymnasium.make("oversight_rl/TurbulentOversight-v0",

@@ -2,7 +2,8 @@
 
 A policy is any callable that reads a tensordict of observations and writes ``"action"``
 (physical controls ``(a, e, nu)``); TorchRL modules qualify. ``starts`` lists the initial
-regimes for which the policy is meaningful.
+regimes for which the policy is meaningful; a ``check_params(params)`` method, if it has one,
+checks its settings against the model's before the evaluator runs it.
 """
 
 from __future__ import annotations
@@ -30,6 +31,24 @@ class ConstantPolicy:
         for name, value in controls.items():  # the env checks the box; here, the kind
             check_range(f"policy.{name}", value, 0.0)
         self.controls = (float(action), float(effort), float(switch_rate))
+
+    def check_params(self, params) -> None:
+        """Raise ``ValueError`` naming the control outside the model's action box.
+
+        Examples:
+            >>> from oversight_rl.physics.params import ModelParams
+            >>> ConstantPolicy(switch_rate=9.0).check_params(ModelParams())
+            Traceback (most recent call last):
+            ...
+            ValueError: policy.switch_rate=9.0 is out of range; allowed: [0.0, 4.0] (env.params.switch_rate_max)
+        """
+        bounds = ("action_max", "effort_max", "switch_rate_max")
+        for name, value, bound in zip(("action", "effort", "switch_rate"), self.controls, bounds,
+                                      strict=True):
+            try:
+                check_range(f"policy.{name}", value, 0.0, float(getattr(params, bound)))
+            except ValueError as err:
+                raise ValueError(f"{err} (env.params.{bound})") from None
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         reference = tensordict.get("quality")

@@ -93,15 +93,14 @@ class Evaluator:
     def run(self, policy: Policy, starts: Sequence[str] | None = None) -> dict[str, dict]:
         """Per-path records of ``policy`` for each start it supports.
 
-        Starts the policy does not list in its ``starts`` attribute (if it has one) are skipped.
+        Starts the policy does not list in its ``starts`` attribute (if it has one) are skipped
+        (:meth:`check_policy`).
 
         Returns:
             ``{start: records}`` with the record keys of :func:`oversight_rl.analysis.stats.summarise`
             plus ``"reward"`` (the summed rewards, equal to the objective).
         """
-        starts = [s for s in (starts or self.starts) if s in getattr(policy, "starts", STARTS)]
-        if not starts:
-            raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
+        starts = self.check_policy(policy, starts)
         n = self.paths
         regimes = torch.cat([torch.full((n,), STARTS[s], dtype=torch.long) for s in starts])
         env = make_env(
@@ -114,6 +113,21 @@ class Evaluator:
         )
         records = self._rollout(env, policy, f"evaluate {policy!r}")
         return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()} for i, s in enumerate(starts)}
+
+    def check_policy(self, policy: Policy, starts: Sequence[str] | None = None) -> list[str]:
+        """The starts (of ``starts``, default the evaluator's) that ``policy`` lists in its
+        ``starts`` attribute, if it has one; a policy with a ``check_params`` method checks its
+        settings against the model's.
+
+        Raises:
+            ValueError: if it supports none of them, or its settings do not fit the model.
+        """
+        supported = [s for s in (starts or self.starts) if s in getattr(policy, "starts", STARTS)]
+        if not supported:
+            raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
+        if hasattr(policy, "check_params"):
+            policy.check_params(self.params)
+        return supported
 
     def _rollout(self, env: TransformedEnv, policy: Policy, label: str) -> dict[str, torch.Tensor]:
         p = self.params

@@ -322,11 +322,17 @@ def load_study(root: Path | str, expect: str = "auto") -> Study:
             ``sensitivity``), else those found.
 
     Raises:
-        ValueError: if ``root`` is not a folder or holds no job folder.
+        ValueError: if ``root`` is not a folder, is one run's folder or holds no job folder.
     """
     root = Path(root)
     if not root.is_dir():
         raise ValueError(f"study: {root} is not a folder")
+    if _is_job(root):
+        raise ValueError(
+            f"study: {root} is one run's folder, not a multirun folder; allowed: the folder of "
+            "a multirun (hydra.sweep.dir, e.g. outputs/multirun/train/<date>) or one above its "
+            "job folders"
+        )
     if expect not in ("auto", "all", "found"):
         raise ValueError(f"expect={expect!r} is unknown; allowed: auto, all, found")
     folders = find_job_folders(root)
