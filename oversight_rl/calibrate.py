@@ -58,7 +58,8 @@ def run(cfg: DictConfig, run_dir: Path) -> Calibration:
     write_json(run_dir / "run_info.json",
                run_metadata(None, status="finished", method="calibration", data=str(cfg.data),
                             wall_time_s=fit.fit_seconds))
-    log.info("%s", (run_dir / "table.md").read_text().rstrip())
+    table = (run_dir / "table.md").read_text().split("\nWARNING: ")[0]
+    log.info("%s", table.rstrip())
     for warning in fit.warnings:
         log.warning("%s", warning)
     if fit.params is not None:

@@ -156,14 +156,15 @@ class Maximiser:
         (grad,) = torch.autograd.grad(value, theta)
         return value.item(), grad.numpy()
 
-    def run(self, start: np.ndarray, bounds) -> optimize.OptimizeResult:
+    def run(self, start: np.ndarray, bounds, ftol: float = 1e-14) -> optimize.OptimizeResult:
         return optimize.minimize(self.objective, start, jac=True, method="L-BFGS-B",
                                  bounds=bounds, options={"maxiter": self.max_iterations,
-                                                         "ftol": 1e-14, "gtol": 1e-9})
+                                                         "ftol": ftol, "gtol": 1e-9})
 
     def __call__(self, start: np.ndarray, bounds) -> tuple[float, np.ndarray]:
-        """``(max log L, argmax)`` under ``bounds`` (the profile's constrained fits)."""
-        result = self.run(start, bounds)
+        """``(max log L, argmax)`` under ``bounds`` (the profile's constrained fits, to
+        about 1e-7 in log-likelihood per incident: far below the chi-square threshold)."""
+        result = self.run(start, bounds, ftol=1e-11)
         return -result.fun * self.scale, result.x
 
 
