@@ -18,6 +18,7 @@ import torch
 from hydra import compose, initialize_config_module
 
 from oversight_rl.analysis.baselines import ConstantPolicy
+from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.analysis.map_figures import plot_thresholds
 from oversight_rl.analysis.maps import (
     NONE,
@@ -27,12 +28,14 @@ from oversight_rl.analysis.maps import (
     load_states,
     map_states,
 )
+from oversight_rl.analysis.shortfall import LoadRecorder
 from oversight_rl.config import register_configs
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.maps import load_oracle, maps
 from oversight_rl.physics.kernel import fit_kernel
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI
+from oversight_rl.physics.simulator import Simulator
 from oversight_rl.runs.train import train
 
 register_configs()
@@ -172,3 +175,32 @@ def test_the_command_writes_maps_rule_and_shortfall_for_a_smoke_checkpoint(tmp_p
         total = sum(float(b["contribution"]) for b in mine)
         assert math.isclose(total, float(every["mean_difference"]), abs_tol=1e-9)
     assert (run / "table.md").read_text().startswith("Delegation maps: Hawkes-PPO beside Oracle")
+
+
+class CountsPolicy:
+    """An unfiltered policy (like PPO): refuses non-zero filters, acts on the observation."""
+
+    filters = False
+    starts = ("ai_start", "human_start")
+
+    def __call__(self, td):
+        obs = td["observation"]
+        assert not bool(obs[:, 3:43].any()) and not bool(td["filters"].any())
+        nu = 4.0 * torch.sigmoid(obs[:, 43] + obs[:, 44] - 2.0)  # switch as incidents pile up
+        half = torch.full_like(nu, 0.5)
+        return td.set("action", torch.stack([half, half, nu], -1))
+
+
+def test_the_recorder_shows_an_unfiltered_policy_zero_filters_and_keeps_its_paths(spec):
+    evaluator = Evaluator(spec, paths=4, seed=3, progress=False)
+    own = Evaluator(spec, paths=4, seed=3, filters=False, progress=False).run(
+        CountsPolicy(), starts=["ai_start"])
+    loads = load_states(spec, MapConfig())
+    recorder = LoadRecorder(CountsPolicy(), ConstantPolicy(0.5, 0.5, 4.0), loads,
+                            Simulator(spec.params, spec.recommender, spec.dtype),
+                            MapConfig().threshold)
+    seen = evaluator.run(recorder, starts=["ai_start"])["ai_start"]
+    assert torch.equal(seen["objective"], own["ai_start"]["objective"])
+    assert int(recorder.decisions.sum()) == 4 * 160  # every decision binned once
+    # the reference always makes a switch likely: a disagreement wherever the policy does not
+    assert int(recorder.disagreements.sum()) > 0
