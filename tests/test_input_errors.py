@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_module
+from tensordict import TensorDict
 
 import oversight_rl.envs  # noqa: F401 - registers the Gymnasium ids
 from oversight_rl import study
@@ -237,6 +238,10 @@ def test_library_inputs_get_messages_that_say_what_was_wrong():
     td["action"] = torch.zeros(4, 2)
     with pytest.raises(ValueError, match=r"action has shape \(4, 2\); allowed: \(4, 3\)"):
         env.step(td)
+    filtered = make_env(EnvSpec(), 4, "ai")
+    filtered.reset()
+    with pytest.raises(ValueError, match=r"has no 't'; allowed: the one the env returned"):
+        filtered.step(TensorDict({"action": torch.zeros(4, 3)}, [4]))
     outside = r"policy.switch_rate=5.0 is out of range; allowed: \[0.0, 4.0\] \(env.params.s"
     for policy, text in ((ConstantPolicy(switch_rate=5.0), outside),
                          (ConstantPolicy(action=1.5), r"policy.action=1.5 is out of range")):

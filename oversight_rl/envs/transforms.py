@@ -122,7 +122,13 @@ class HawkesFilterBank(Transform):
             previous = torch.zeros(self._shape(ages), dtype=ages.dtype, device=ages.device)
         if not self.enabled:
             return next_tensordict.set(self.out_key, torch.zeros_like(previous))
-        elapsed = next_tensordict.get(self.time_key) - tensordict.get(self.time_key)
+        before = tensordict.get(self.time_key, default=None)
+        if before is None:
+            raise ValueError(
+                f"the tensordict given to step has no {self.time_key!r}; allowed: the one the "
+                "env returned (from reset or the previous step) with an 'action' set in it"
+            )
+        elapsed = next_tensordict.get(self.time_key) - before
         filters = filter_update(
             previous, elapsed, ages, next_tensordict.get(self.mask_key),
             self.rates.to(ages.dtype),
