@@ -1,0 +1,1 @@
+- data=outputs/reports/calibration/results/model_1000.csv

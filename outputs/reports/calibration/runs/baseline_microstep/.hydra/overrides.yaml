@@ -1,0 +1,2 @@
+- data=outputs/reports/calibration/results/model_1000.csv
+- calibration.microstep=0.01

@@ -1,0 +1,2 @@
+- data=outputs/reports/calibration/value/log_200.csv
+- calibration.microstep=0.01

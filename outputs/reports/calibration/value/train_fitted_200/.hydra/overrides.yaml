@@ -1,0 +1,5 @@
+- env=calibrated
+- seed=0
+- progress=false
+- eval.progress=false
+- threads=1
