@@ -442,15 +442,16 @@ def _figures(stats: list[dict]) -> None:
                         yerr=[1.645 * s["wald_coverage_mc"] for s in mine], fmt=marker,
                         capsize=3, label=f"{config}, Wald")
             prof = [(i, s) for i, s in enumerate(mine) if "profile_coverage" in s]
-            ax.errorbar([x[i] for i, _ in prof], [s["profile_coverage"] for _, s in prof],
-                        yerr=[1.645 * s["profile_coverage_mc"] for _, s in prof],
-                        fmt=marker, mfc="none", capsize=3, label=f"{config}, profile")
+            if prof:
+                ax.errorbar([x[i] for i, _ in prof], [s["profile_coverage"] for _, s in prof],
+                            yerr=[1.645 * s["profile_coverage_mc"] for _, s in prof],
+                            fmt=marker, mfc="none", capsize=3, label=f"{config}, profile")
             ax.set_xticks(np.arange(len(mine)), [s["parameter"] for s in mine], rotation=60,
                           fontsize=8)
         ax.axhline(0.9, color="k", linewidth=0.8)
         ax.set_title(f"{likelihood} likelihood, {max(SIZES)} streams", fontsize=9)
     axes[0].set_ylabel("coverage of the 90% intervals\n(90% Monte Carlo bars)")
-    axes[0].legend(fontsize=7)
+    axes[0].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
     fig.savefig(FIGURES / "coverage.png", dpi=120)
     plt.close(fig)
