@@ -12,9 +12,10 @@ log-std, GAE, clipped surrogate, value loss, one Adam optimiser, annealed learni
 ``(a, e, nu)`` (as the SB3 adapter does). Episodes end at the horizon (160 decisions: a true
 termination, no bootstrap); the vector env resets a path on the step that ends it
 (same-step autoreset), which is the loop CleanRL was written for. Observations are normalised by
-running means and variances (``RunningNorm``, what Gymnasium's ``NormalizeObservation`` does;
-that wrapper takes next-step autoreset envs only); rewards are divided by 50, as the project's
-learners do.
+running means and variances and clipped to [-10, 10], rewards divided by the running standard
+deviation of the return and clipped likewise: CleanRL's ``NormalizeObservation``,
+``TransformObservation``, ``NormalizeReward`` and ``TransformReward`` wrappers, written out
+(``RunningNorm``), since Gymnasium's wrappers take next-step autoreset envs only.
 
 After training, the deterministic policy (the Gaussian's mean) is evaluated by the project's
 ``Evaluator`` on 4,096 common-noise paths per start (seed 2024, the paths of every report in
@@ -56,7 +57,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--ent-coef", type=float, default=0.0)
     p.add_argument("--vf-coef", type=float, default=0.5)
     p.add_argument("--max-grad-norm", type=float, default=0.5)
-    p.add_argument("--reward-scale", type=float, default=50.0)
+    p.add_argument("--clip", type=float, default=10.0, help="of normalised observations, rewards")
     p.add_argument("--seed", type=int, default=0, help="training seed (noise and networks)")
     p.add_argument("--eval-paths", type=int, default=4096)
     p.add_argument("--eval-seed", type=int, default=2024)
@@ -135,7 +136,7 @@ def main(argv=None) -> dict:
         return low + (v.clamp(-1.0, 1.0) + 1.0) * 0.5 * (high - low)
 
     obs_dim, act_dim = envs.single_observation_space.shape[0], box.shape[0]
-    agent, norm = Agent(obs_dim, act_dim), RunningNorm(obs_dim)
+    agent, norm, return_norm = Agent(obs_dim, act_dim), RunningNorm(obs_dim), RunningNorm(1)
     optimizer = torch.optim.Adam(agent.parameters(), lr=args.learning_rate, eps=1e-5)
 
     obs = torch.zeros((args.num_steps, args.num_envs, obs_dim))
@@ -149,7 +150,8 @@ def main(argv=None) -> dict:
     next_obs, _ = envs.reset(seed=args.seed)
     next_obs, next_done = torch.as_tensor(next_obs), torch.zeros(args.num_envs)
     norm.update(next_obs)
-    next_obs = norm(next_obs)
+    next_obs = norm(next_obs).clamp(-args.clip, args.clip)
+    running_return = np.zeros(args.num_envs)
     returns_seen = []  # undiscounted episode returns (the objective) of the training paths
     episode_return = np.zeros(args.num_envs)
     for iteration in range(1, iterations + 1):
@@ -166,10 +168,15 @@ def main(argv=None) -> dict:
             if done.any():
                 returns_seen.extend(episode_return[done].tolist())
                 episode_return[done] = 0.0
-            rewards[step] = torch.as_tensor(reward / args.reward_scale, dtype=torch.float32)
+            # NormalizeReward: divided by the running std of the (gamma-discounted) return
+            running_return = running_return * args.gamma + reward
+            return_norm.update(torch.as_tensor(running_return, dtype=torch.float32)[:, None])
+            running_return[done] = 0.0
+            scaled = torch.as_tensor(reward, dtype=torch.float32) / return_norm.var.sqrt()
+            rewards[step] = scaled.clamp(-args.clip, args.clip)
             next_obs, next_done = torch.as_tensor(next_obs), torch.as_tensor(done, dtype=torch.float32)
             norm.update(next_obs)
-            next_obs = norm(next_obs)
+            next_obs = norm(next_obs).clamp(-args.clip, args.clip)
 
         # GAE; a path that terminated is not bootstrapped
         with torch.no_grad():
@@ -215,7 +222,7 @@ def main(argv=None) -> dict:
     # the deterministic policy (the normalisation frozen) on the project's evaluation paths
     def policy(td):
         with torch.no_grad():
-            v = agent.actor_mean(norm(td["observation"]))
+            v = agent.actor_mean(norm(td["observation"]).clamp(-args.clip, args.clip))
         return td.set("action", to_physical(v))
 
     evaluator = Evaluator(EnvSpec(params), paths=args.eval_paths, seed=args.eval_seed,
