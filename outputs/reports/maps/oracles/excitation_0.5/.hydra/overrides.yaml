@@ -1,0 +1,4 @@
+- benchmark=oracle
+- env.params.excitation_scale=0.5
+- solve.progress=false
+- eval.progress=false

@@ -1,0 +1,4 @@
+- benchmark=oracle
+- env.params.excitation_scale=1.5
+- solve.progress=false
+- eval.progress=false
