@@ -84,7 +84,7 @@ BT = ["experiment=smoke", "collector.envs=8", "eval.dev_paths=4", "algo.minibatc
 SUFFIX = {"evaluate": EV, "train": TR, "solve": SO, "maps": MP}
 
 TRACEBACK = "Traceback (most recent call last)"
-ERROR_LINE = re.compile(r"^(\S+: )?error: ")
+ERROR_LINE = re.compile(r"^([\w./ -]+: )?error: ")  # ours, or argparse's "<prog>: error: "
 LOG_LINE = re.compile(r"^\[\d{4}-\d\d-\d\d [\d:,]+\]\[[^\]]*\]\[[A-Z]+\] - ")
 HYDRA_MULTILINE = ("HYDRA_FULL_ERROR", "Error executing job", "full_key:", "object_type=",
                    "Error merging override", "In 'train'", "Available options")
@@ -339,7 +339,7 @@ def build_cases(t: Path) -> list[Case]:
     cli("be04", [B, "sim", "--dtype", "float16", *BS], ["--dtype"])
     cli("be05", [B, "sim", *BS[:-2], "--threads", "0"], ["--threads", "threads"])
     cli("be06", [B, "sim", *BS, "--json", "/sys/probe_bench.json"], ["--json", "probe_bench"],
-        timeout=240, note="unwritable --json")
+        timeout=240, check=check_bench_late, note="unwritable --json")
     cli("be07", [B, "sim", *BS[:2], "--decisions", "0", *BS[4:]], ["--decisions"])
     cli("be08", [B, "sim", *BS[:4], "--repeats", "-1", *BS[6:]], ["--repeats"])
     cli("be09", [B, "train", "--rounds", "0", *BT], ["--rounds"], timeout=300)
@@ -552,6 +552,12 @@ def check_compare_rows(out: Path, rows: int):
             return "silent", f"table.md has {found} method row(s) for {rows} runs"
         return None
     return check
+
+
+def check_bench_late(case, r, ctx):
+    if "benchmark wall time" in r["text"] and r["rc"] != 0:
+        r["note_extra"] = "the benchmark ran before the --json path was found unwritable"
+    return None
 
 
 def _run_folders(root: Path) -> list[Path]:
@@ -863,7 +869,9 @@ class Runner:
     def _with_suffix(case: Case, argv: list[str]) -> list[str]:
         if not case.suffix:
             return list(argv)
-        return [argv[0], *SUFFIX.get(argv[0], []), *argv[1:]]  # the case's own values win
+        flags = [a for a in argv[1:] if a == "--multirun"]  # first (Hydra's parser)
+        rest = [a for a in argv[1:] if a != "--multirun"]
+        return [argv[0], *flags, *SUFFIX.get(argv[0], []), *rest]  # the case's own values win
 
     def run_lib(self, case: Case) -> dict:
         out = self.t / "logs" / f"{case.id}.txt"
@@ -949,7 +957,10 @@ def classify_cli(case: Case, r: dict, verdict) -> tuple[str, str]:
         return ("ok", "") if case.valid else ("silent", "exit 0")
     lines = [l for l in text.splitlines() if l.strip()]
     errors = [l for l in lines if ERROR_LINE.match(l)]
-    multi = any(h in text for h in HYDRA_MULTILINE)
+    others = [l for l in lines if not ERROR_LINE.match(l) and not LOG_LINE.match(l)]
+    multi = any(h in l for l in others for h in HYDRA_MULTILINE)  # Hydra's own error text
+    if case.sigterm and verdict is None:
+        return "ok", ""  # terminated as asked, its status and checkpoint written
     if case.valid and not case.pair:
         return "unclear", "a valid input refused"
     if len(errors) == 1 and not multi and (not case.names or _mentions(errors[0], case.names)):
