@@ -16,10 +16,13 @@ import pytest
 import torch
 import yaml
 
+from oversight_rl.calibration.bootstrap import Process
 from oversight_rl.calibration.fit import CalibrationConfig, calibrate
+from oversight_rl.calibration.goodness import time_rescaling
 from oversight_rl.calibration.history import histories
 from oversight_rl.calibration.likelihood import PARAMETERS, LogLikelihood, MixtureKernel
 from oversight_rl.calibration.log import IncidentLog, LogFormatError, Stream, read_log, write_log
+from oversight_rl.calibration.report import table
 from oversight_rl.calibration.simulate import Schedule, simulate_log
 from oversight_rl.physics import AI, HUMAN, ModelParams
 from oversight_rl.physics.kernel import fit_kernel, fit_shape
@@ -114,6 +117,39 @@ def test_a_simulated_log_gives_back_its_parameters_within_their_standard_errors(
     ratio = fit.branching["mixture"]
     assert abs(ratio.value - truth) < 3.5 * ratio.se, (ratio, truth)
     assert all(g["p_value"] > 0.001 for g in fit.goodness.values()), fit.goodness
+
+
+def _process(params: ModelParams) -> Process:
+    return Process(np.array(params.baseline), params.excitation_matrix, fit_kernel(params).weights,
+                   params.filter_rates, params.ai_effort)
+
+
+def test_the_bootstrap_simulator_runs_the_likelihoods_intensity():
+    """Ogata thinning on a record with Human, AI and effort pieces: at the true parameters the
+    counts match their compensators (E N(T) = E Lambda(T), within 3 standard errors) and the
+    rescaled gaps are uniform (KS with known parameters: an exact test)."""
+    record = _random_log(5, streams=300)
+    log = _process(PARAMS).simulate_log(record, np.random.default_rng(7))
+    assert [s.horizon for s in log.streams] == [s.horizon for s in record.streams]
+    ll = LogLikelihood(histories(log, PARAMS.filter_rates, PARAMS.ai_effort), MixtureKernel(PARAMS))
+    theta = torch.tensor(TRUE, dtype=torch.float64)
+    with torch.no_grad():
+        residual = np.array([np.bincount(s.types, minlength=2) for s in log.streams]) - \
+            ll.compensators_at_ends(theta).numpy()
+    z = residual.mean(0) / (residual.std(0, ddof=1) / np.sqrt(len(residual)))
+    assert (np.abs(z) < 3).all() and log.counts().min() > 500, (z, log.counts())
+    tests, _ = time_rescaling(ll, theta)
+    assert all(t["p_value"] > 0.01 for t in tests.values()), tests
+
+
+def test_the_bootstrap_p_values_come_with_the_fit_and_in_its_table(tmp_path):
+    log, _ = simulate_log(PARAMS, Schedule(), streams=40, seed=2)
+    fit = calibrate(log, PARAMS, CalibrationConfig(profile=[], bootstrap=4, bootstrap_seed=1))
+    for g in fit.goodness.values():
+        assert g["bootstrap_logs"] == 4 and g["bootstrap_p_value"] in (0.2, 0.4, 0.6, 0.8, 1.0)
+    assert "bootstrap p-value (4 logs)" in table(fit)
+    with pytest.raises(ValueError, match="calibration.bootstrap needs calibration.microstep=null"):
+        CalibrationConfig(bootstrap=9, microstep=0.01)
 
 
 def test_a_log_written_and_read_back_is_the_same_log(tmp_path):

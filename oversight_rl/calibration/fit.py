@@ -15,6 +15,7 @@ import numpy as np
 import torch
 from scipy import optimize, stats
 
+from oversight_rl.calibration.bootstrap import Process, bootstrap_p_values
 from oversight_rl.calibration.goodness import time_rescaling
 from oversight_rl.calibration.history import histories
 from oversight_rl.calibration.likelihood import (
@@ -25,7 +26,8 @@ from oversight_rl.calibration.likelihood import (
 )
 from oversight_rl.calibration.log import IncidentLog
 from oversight_rl.calibration.profile import profile_interval
-from oversight_rl.checks import check_range
+from oversight_rl.checks import SEED_MAX, check_range
+from oversight_rl.physics.kernel import fit_shape
 from oversight_rl.physics.params import ModelParams
 
 # the optimiser's box: mu > 0 (an incident needs a positive intensity), A >= 0, and a kernel
@@ -52,18 +54,28 @@ class CalibrationConfig:
             microstep (``env.params.microstep``) for the exact likelihood of the simulator's
             discretisation, whose intensity is frozen on each microstep (logs it simulated).
         max_iterations: the optimiser's iteration limit.
+        bootstrap: logs simulated at the estimate for the KS check's bootstrap p-values (0:
+            none; each is one more fit, without profiles).
+        bootstrap_seed: the seed of those simulations.
     """
 
     level: float = 0.9
     profile: list[str] = field(default_factory=lambda: ["kernel_rho", "kernel_beta"])
     microstep: float | None = None
     max_iterations: int = 2000
+    bootstrap: int = 0
+    bootstrap_seed: int = 0
 
     def __post_init__(self) -> None:
         check_range("calibration.level", self.level, 0.0, 1.0, low_open=True, high_open=True)
         check_range("calibration.max_iterations", self.max_iterations, 1, integer=True)
         if self.microstep is not None:
             check_range("calibration.microstep", self.microstep, 0.0, low_open=True)
+        check_range("calibration.bootstrap", self.bootstrap, 0, integer=True)
+        check_range("calibration.bootstrap_seed", self.bootstrap_seed, 0, SEED_MAX, integer=True)
+        if self.bootstrap and self.microstep is not None:
+            raise ValueError("calibration.bootstrap needs calibration.microstep=null (the "
+                             "bootstrap simulates the continuous-time model)")
         for name in self.profile:
             if name not in PARAMETERS:
                 raise ValueError(f"calibration.profile: {name!r} is not an estimated "
@@ -219,6 +231,8 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
         params = dataclasses.replace(base, **values, excitation_scale=1.0,
                                      allow_explosive=base.allow_explosive or explosive_tail)
     goodness, rescaled = time_rescaling(ll, theta)
+    if config.bootstrap:
+        _bootstrap(goodness, log, base, config, result.x)
     return Calibration(
         estimates=estimates, at_bound=at_bound, covariance=covariance, branching=branching,
         goodness=goodness, rescaled=rescaled, log_likelihood=top, level=config.level,
@@ -226,6 +240,25 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
         observed_time=log.observed_time(), fit_seconds=time.perf_counter() - start,
         converged=converged, optimiser=f"{result.message} (Newton gain {gain:.2g})",
         iterations=int(result.nit), params=params, warnings=warnings)
+
+
+def _bootstrap(goodness: dict[str, dict], log: IncidentLog, base: ModelParams,
+               config: CalibrationConfig, x: np.ndarray) -> None:
+    """Adds each type's bootstrap p-value to ``goodness`` (see :mod:`.bootstrap`)."""
+    values = dict(zip(PARAMETERS, x.tolist()))
+    weights = fit_shape(base, values["kernel_rho"], values["kernel_beta"]).weights
+    process = Process(mu=x[:2], excitation=x[2:6].reshape(2, 2), weights=weights,
+                      rates=base.filter_rates, ai_effort=base.ai_effort)
+    refit = dataclasses.replace(config, profile=[], bootstrap=0)
+
+    def ks_of(simulated: IncidentLog) -> dict[str, float]:
+        return {k: g["ks"] for k, g in calibrate(simulated, base, refit).goodness.items()}
+
+    observed = {k: g["ks"] for k, g in goodness.items() if g["gaps"]}
+    p = bootstrap_p_values(observed, process, log, ks_of, config.bootstrap,
+                           config.bootstrap_seed)
+    for name, value in p.items():
+        goodness[name].update(bootstrap_p_value=value, bootstrap_logs=config.bootstrap)
 
 
 def _free(x: np.ndarray) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -58,9 +59,14 @@ def table(fit: Calibration) -> str:
     for key, b in fit.branching.items():
         lines.append(f"| {labels[key]} | | {b.value:.4f} | {b.se:.4f} | "
                      f"[{b.low:.4f}, {b.high:.4f}] (delta method) | |")
-    lines += ["", "| time-rescaling check | KS statistic | p-value | gaps |", "|---|---|---|---|"]
+    boot = next((g["bootstrap_logs"] for g in fit.goodness.values() if "bootstrap_logs" in g), 0)
+    extra = f" bootstrap p-value ({boot} logs) |" if boot else ""
+    lines += ["", f"| time-rescaling check | KS statistic | p-value |{extra} gaps |",
+              "|---|---|---|" + ("---|" if boot else "") + "---|"]
     for name, g in fit.goodness.items():
-        lines.append(f"| {name} incidents | {g['ks']:.4f} | {g['p_value']:.4f} | {g['gaps']} |")
+        cell = f" {g.get('bootstrap_p_value', math.nan):.4f} |" if boot else ""
+        lines.append(f"| {name} incidents | {g['ks']:.4f} | {g['p_value']:.4f} |{cell} "
+                     f"{g['gaps']} |")
     lines += ["", *(f"WARNING: {w}" for w in fit.warnings)]
     return "\n".join(lines).rstrip() + "\n"
 
