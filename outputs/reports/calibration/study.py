@@ -5,6 +5,7 @@ streams starting under the AI).
 
     python outputs/reports/calibration/study.py replicate --jobs 2      # results/replications.csv
     python outputs/reports/calibration/study.py misspecified --jobs 2   # results/misspecified.csv
+    python outputs/reports/calibration/study.py bootstrap --jobs 2      # results/bootstrap.csv
     python outputs/reports/calibration/study.py timing                  # results/timing.json
     python outputs/reports/calibration/study.py summarise               # tables/ and figures/
 
@@ -152,6 +153,24 @@ def _misspecified(task: tuple, likelihoods: tuple[str, ...] = tuple(LIKELIHOODS)
     return rows
 
 
+def _bootstrapped(task: tuple, logs: int = 19) -> list[dict]:
+    """One log (the model's, or a misspecified one) fitted with the KS check's bootstrap."""
+    from oversight_rl.calibration.fit import CalibrationConfig, calibrate
+    from oversight_rl.physics import ModelParams
+
+    kind, size, rep = task
+    seed = _seed(5 + ("model", *MISSPECIFIED).index(kind), 0, size, rep)
+    log, invalid = _simulate(1.0, size, seed, kind)
+    fit = calibrate(log, ModelParams(), CalibrationConfig(profile=[], bootstrap=logs,
+                                                          bootstrap_seed=seed))
+    row = {"logs": kind, "streams": size, "rep": rep, "seed": seed, "likelihood": "continuous",
+           "bootstrap_logs": logs, "fit_seconds": fit.fit_seconds}
+    for name, g in fit.goodness.items():
+        row.update({f"ks_{name}": g["ks"], f"ks_{name}_p": g["p_value"],
+                    f"ks_{name}_bootstrap_p": g["bootstrap_p_value"]})
+    return [row]
+
+
 def _run_tasks(worker, tasks: list[tuple], path: Path, key: tuple[str, ...], jobs: int,
                likelihoods: list[str]) -> None:
     """Run the tasks (``key`` values) whose rows lack one of ``likelihoods``, appending rows."""
@@ -190,6 +209,12 @@ def misspecified(args) -> None:
     _run_tasks(partial(_misspecified, likelihoods=tuple(args.likelihoods)), tasks,
                RESULTS / "misspecified.csv", ("misspecification", "streams", "rep"), args.jobs,
                args.likelihoods)
+
+
+def bootstrap(args) -> None:
+    tasks = [(k, n, r) for k in args.kinds for n in args.sizes for r in range(args.reps)]
+    _run_tasks(_bootstrapped, tasks, RESULTS / "bootstrap.csv", ("logs", "streams", "rep"),
+               args.jobs, ["continuous"])
 
 
 def timing(args) -> None:
@@ -293,6 +318,30 @@ def summarise(args) -> None:
     _figures(stats)
     if (RESULTS / "misspecified.csv").is_file():
         _misspecified_tables(_read(RESULTS / "misspecified.csv"), rows)
+    if (RESULTS / "bootstrap.csv").is_file():
+        _bootstrap_table(_read(RESULTS / "bootstrap.csv"))
+
+
+def _bootstrap_table(rows: list[dict]) -> None:
+    """Rejections at 5% by the command's bootstrap p-values beside the plain KS p-values."""
+    out = [("| logs | streams | fits | bootstrap logs each | bootstrap p <= 0.05 (S / A / either) "
+            "| KS p < 0.05 (S / A / either) | mean bootstrap p (S / A) |"),
+           "|---|---|---|---|---|---|---|"]
+    for kind in dict.fromkeys(r["logs"] for r in rows):
+        for size in SIZES:
+            mine = [r for r in rows if r["logs"] == kind and r["streams"] == size]
+            if not mine:
+                continue
+            boot = {k: np.array([r[f"ks_{k}_bootstrap_p"] for r in mine]) <= 0.05 + 1e-12
+                    for k in ("state", "action")}
+            plain = {k: np.array([r[f"ks_{k}_p"] for r in mine]) < 0.05 for k in boot}
+            cells = [f"{b['state'].mean():.2f} / {b['action'].mean():.2f} / "
+                     f"{(b['state'] | b['action']).mean():.2f}" for b in (boot, plain)]
+            means = " / ".join(f"{np.mean([r[f'ks_{k}_bootstrap_p'] for r in mine]):.3f}"
+                               for k in boot)
+            out.append(f"| {kind} | {size} | {len(mine)} | {int(mine[0]['bootstrap_logs'])} | "
+                       f"{cells[0]} | {cells[1]} | {means} |")
+    (TABLES / "bootstrap.md").write_text("\n".join(out) + "\n")
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
@@ -462,7 +511,10 @@ def main() -> None:
     # threads cost more than they give on 8-parameter problems, most of all on a busy machine
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("stage", choices=["replicate", "misspecified", "timing", "summarise"])
+    parser.add_argument("stage", choices=["replicate", "misspecified", "bootstrap", "timing",
+                                          "summarise"])
+    parser.add_argument("--kinds", nargs="+", default=["model", *MISSPECIFIED],
+                        choices=["model", *MISSPECIFIED], help="bootstrap: the logs")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--reps", type=int, default=100)
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
@@ -472,7 +524,8 @@ def main() -> None:
                         help="replicate: no profile-likelihood intervals (Wald only)")
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     args = parser.parse_args()
-    {"replicate": replicate, "misspecified": misspecified, "timing": timing,
+    {"replicate": replicate, "misspecified": misspecified, "bootstrap": bootstrap,
+     "timing": timing,
      "summarise": summarise}[args.stage](args)
 
 
