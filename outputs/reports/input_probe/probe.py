@@ -921,17 +921,29 @@ def _mentions(line: str, names: list[str]) -> bool:
     return any(n.lower() in low for n in names)
 
 
-def message_cli(text: str) -> str:
+def message_cli(text: str, rc=None) -> str:
+    """The first line of what the user is told: the error line; else the exception line of
+    the (last) traceback; else the first line that is neither a log line, Hydra's
+    HYDRA_FULL_ERROR hint nor a Python warning; else the last line."""
+    if rc is not None and rc < 0:
+        return f"(no message: killed by signal {-rc})"
     lines = [l.rstrip() for l in text.splitlines() if l.strip()]
     errors = [l for l in lines if ERROR_LINE.match(l)]
     if errors:
         return errors[0]
+    if rc == 0 and lines and TRACEBACK not in text:  # accepted: what it said last
+        return LOG_LINE.sub("", lines[-1]).strip()
     if TRACEBACK in text:
-        tail = [l for l in lines if not l.startswith(" ") and not LOG_LINE.match(l)]
-        return tail[-1] if tail else lines[-1]
-    plain = [l for l in lines if not LOG_LINE.match(l)]
-    if plain:
-        return plain[-1]
+        tail = text[text.rindex(TRACEBACK):].splitlines()[1:]
+        for l in tail:
+            if l.strip() and not l.startswith((" ", "\t")):
+                return l.rstrip()
+    for l in lines:
+        if LOG_LINE.match(l) or l.startswith("[20") or "HYDRA_FULL_ERROR" in l:
+            continue
+        if "Warning:" in l or l.lstrip().startswith("warnings.warn"):
+            continue
+        return l
     return lines[-1] if lines else ""
 
 
@@ -1079,8 +1091,9 @@ def worker(args) -> None:
             cls, why = classify_cli(case, r, verdict)
             if verdict and cls == verdict[0]:
                 why = verdict[1]
-            message = message_cli(r["text"] if not (case.pair and r["rc"] == 0)
-                                  else r["texts"][-1])
+            which = -1 if (case.pair and r["rc"] == 0) else 0
+            message = message_cli(r["texts"][which] if case.pair else r["text"],
+                                  r["rcs"][which] if case.pair else r["rc"])
             if verdict and verdict[0] == cls and not message:
                 message = verdict[1]
             rc = r["rc"] if not case.pair else "/".join(str(x) for x in r["rcs"])
