@@ -6,7 +6,7 @@
 ``--root`` is the checkout whose code is probed (it goes first on PYTHONPATH; its ``conf`` must
 be reachable as ``oversight_rl/conf``); ``--out`` gets ``results.csv`` (one row per case) and
 ``counts.md``. Every case runs in a process of its own with a time limit (``--timeout``,
-120 s unless the case says otherwise) and a 10 GiB address-space limit (a huge allocation
+120 s, for train 480 s, solve and bench train 300 s, maps 180 s, unless the case says otherwise) and a 10 GiB address-space limit (a huge allocation
 fails in that process instead of pushing the machine out of memory).
 
 How a case runs. The command-line cases are ``python -m oversight_rl.<command> <args>``; to
@@ -82,6 +82,7 @@ BS = ["--batch", "8", "--decisions", "2", "--repeats", "1", "--warmup", "1",
 BT = ["experiment=smoke", "collector.envs=8", "eval.dev_paths=4", "algo.minibatch_size=64",
       "threads=1"]
 SUFFIX = {"evaluate": EV, "train": TR, "solve": SO, "maps": MP}
+TIMEOUTS = {"train": 480, "solve": 300, "bench train": 300, "maps": 180}  # else --timeout
 
 TRACEBACK = "Traceback (most recent call last)"
 ERROR_LINE = re.compile(r"^([\w./ -]+: )?error: ")  # ours, or argparse's "<prog>: error: "
@@ -130,6 +131,10 @@ def build_cases(t: Path) -> list[Case]:
     cases: list[Case] = []
 
     def cli(id_, argv, names, **kw):
+        # a wrong input that is not refused runs to its end: give trainings and solves time
+        # to finish on a loaded machine (else they would read as hangs)
+        kw.setdefault("timeout", TIMEOUTS.get(argv[0]) if argv[0] != "bench" or argv[1] != "train"
+                      else TIMEOUTS["bench train"])
         cases.append(Case(id_, "cli", names, argv=list(argv), **kw))
 
     def lib(id_, code, names, **kw):
@@ -253,7 +258,7 @@ def build_cases(t: Path) -> list[Case]:
         note="two trainings started together (default folders)")
     t20 = copy_of(ev, "tr20")
     cli("tr20", [T_, f"hydra.run.dir={t20}"], ["hydra.run.dir", str(t20)], snapshot=[str(t20)],
-        timeout=400, note="an existing run's folder")
+        note="an existing run's folder")
     cli("tr21", [T_, "hydra.run.dir=/sys/probe_train"], ["/sys/probe_train", "hydra.run.dir"],
         note="unwritable folder")
     cli("tr22", [T_, "experiment=nope", rd("tr22")], ["experiment", "nope"])
