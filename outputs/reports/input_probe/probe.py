@@ -816,7 +816,13 @@ class Runner:
 
     def _spawn_subprocess(self, argv, out_file: Path, cwd: Path):
         f = open(out_file, "wb")
-        return subprocess.Popen([sys.executable, "-m", f"oversight_rl.{argv[0]}", *argv[1:]],
+        boot = self.t / "boot"
+        if not (boot / "probe_boot.py").exists():
+            boot.mkdir(exist_ok=True)
+            shutil.copy(HERE, boot / "probe_boot.py")
+        root = os.environ["PYTHONPATH"]
+        return subprocess.Popen([sys.executable, "-c", BOOT.format(boot=str(boot), root=root),
+                                 f"oversight_rl.{argv[0]}", *argv[1:]],
                                 stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 cwd=cwd, start_new_session=True,
                                 preexec_fn=_limit_memory)
@@ -1019,6 +1025,35 @@ def message_lib(r: dict) -> str:
 
 
 # ---------------------------------------------------------------------------------- the worker
+def isolate(root: Path) -> None:
+    """Only ``root``'s code: drop an editable install's finder that maps ``oversight_rl`` to
+    another checkout (setuptools' ``__editable__`` finder would otherwise supply the modules
+    that ``root`` lacks from that checkout: the commands and packages a commit did not have)."""
+    for finder in list(sys.meta_path):
+        module = sys.modules.get(getattr(finder, "__module__", "") or "")
+        mapping = getattr(module, "MAPPING", None)
+        if isinstance(mapping, dict) and "oversight_rl" in mapping:
+            if Path(mapping["oversight_rl"]).resolve() != root / "oversight_rl":
+                sys.meta_path.remove(finder)
+    if not (root / "oversight_rl" / "conf").exists() and "oversight_rl" not in {
+            k for f in sys.meta_path
+            for k in (getattr(sys.modules.get(getattr(f, "__module__", "") or ""), "MAPPING",
+                              None) or {})}:
+        raise SystemExit(f"{root}/oversight_rl/conf is missing: ln -s ../conf "
+                         f"{root}/oversight_rl/conf")
+
+
+BOOT = """import sys, runpy, pathlib, importlib.util
+sys.path.insert(0, {boot!r}); import probe_boot; sys.path.pop(0)
+probe_boot.isolate(pathlib.Path({root!r}))
+m = sys.argv[1]
+if importlib.util.find_spec(m) is None:
+    sys.exit(f"{{sys.executable}}: No module named {{m}}")
+sys.argv = [m] + sys.argv[2:]
+runpy.run_module(m, run_name="__main__", alter_sys=True)
+"""  # --subprocess: python -c BOOT <module> <args>, as python -m but with only root's code
+
+
 def preload() -> None:
     import oversight_rl  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch)
     for name in ("torch", "numpy", "omegaconf", "hydra", "hydra.core.config_store",
@@ -1048,9 +1083,14 @@ def worker(args) -> None:
     (t / "work").mkdir(exist_ok=True)
     os.environ.pop("HYDRA_FULL_ERROR", None)
     os.environ["PYTHONPATH"] = str(root)
+    isolate(root)
     preload()
     import oversight_rl
     assert Path(oversight_rl.__file__).resolve().is_relative_to(root), oversight_rl.__file__
+    foreign = [name for name, mod in list(sys.modules.items())
+               if name.startswith("oversight_rl") and getattr(mod, "__file__", None)
+               and not Path(mod.__file__).resolve().is_relative_to(root)]
+    assert not foreign, f"modules from another checkout: {foreign}"
     commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
                             text=True).stdout.strip()
     print(f"probing {root} (commit {commit}); temp {t}", flush=True)
