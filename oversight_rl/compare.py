@@ -64,11 +64,7 @@ def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int], dict[str, d
     for folder in folders:
         info_file = folder / "run_info.json"
         info = _json(info_file) if info_file.exists() else {}
-        try:
-            summary = read_summary(folder, "compare")
-        except json.JSONDecodeError as err:
-            raise ValueError(f"compare: {folder / 'summary.json'} is not valid JSON ({err}); "
-                             "is the run finished, or was the file cut short?") from None
+        summary = read_summary(folder, "compare")
         method = info.get("method") or folder.name
         results.append((method, folder, summary, False))
         if info.get("dev_history"):

@@ -117,12 +117,21 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
     """The per-start statistics of a run folder's ``summary.json``.
 
     Raises:
-        ValueError: if there is none, or the run is marked invalid (unless ``allow_invalid``).
+        ValueError: if there is none, it is not JSON or holds a non-finite number, or the run is
+            marked invalid (unless ``allow_invalid``).
     """
     path = Path(folder) / "summary.json"
     if not path.is_file():
         raise ValueError(f"{what}: {folder} has no summary.json (not a finished run folder)")
-    data = json.loads(path.read_text())
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, or "
+                         "was the file cut short?") from None
+    bad = _non_finite(data)
+    if bad:  # write_json refuses NaN and infinities: the file was changed or corrupted
+        raise ValueError(f"{what}: {path}: {bad} is not a finite number (a summary.json this "
+                         "package writes has only finite numbers or null)")
     status = data.pop("status", None)
     for key in SUMMARY_HEAD[1:]:
         data.pop(key, None)
@@ -131,6 +140,19 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
     if not status["valid"] and not allow_invalid:
         raise ValueError(f"{what}: {folder} is an invalid run ({status_line(status)})")
     return data
+
+
+def _non_finite(value, key: str = "") -> str | None:
+    """The dotted key of the first NaN or infinity in parsed JSON, or None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return key or "a value"
+    items = value.items() if isinstance(value, dict) else (
+        enumerate(value) if isinstance(value, list) else ())
+    for k, v in items:
+        found = _non_finite(v, f"{key}.{k}" if key else str(k))
+        if found:
+            return found
+    return None
 
 
 def write_json(path: Path, data) -> None:

@@ -50,6 +50,7 @@ from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
 from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
+from oversight_rl.envs.resources import check_solve_memory
 from oversight_rl.hydra_cli import hydra_errors
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.run_folder import command_line, write_json
@@ -102,6 +103,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     eval_settings = structured(EvalConfig, cfg.eval, "eval")
     bench = structured(BenchmarkConfig, cfg.benchmark, "benchmark")
     scfg = structured(SolveConfig, cfg.solve, "solve")  # a dgm.train.TrainConfig too
+    check_solve_memory(scfg.batch_size)
     env_spec = EnvSpec.from_config(structured(EnvConfig, cfg.env, "env"))
     if scfg.dev_seed == eval_settings.seed:
         raise ValueError(f"solve.dev_seed={scfg.dev_seed} equals eval.seed; allowed: any other "

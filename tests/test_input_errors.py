@@ -134,6 +134,10 @@ def test_compare_names_a_truncated_summary_and_keeps_two_runs_of_one_method(tmp_
     cut.write_text(cut.read_text()[:40])
     with pytest.raises(ValueError, match=f"{cut} is not valid JSON"):
         collect([tmp_path / "a" / "run"])
+    edited = tmp_path / "b" / "run" / "summary.json"
+    edited.write_text(edited.read_text().replace('"mean": -3.0', '"mean": NaN'))
+    with pytest.raises(ValueError, match=r"ai_start.objective.mean is not a finite number"):
+        collect([tmp_path / "b" / "run"])
 
 
 # ------------------------------------------------------------------ silent wrong results

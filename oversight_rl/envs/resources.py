@@ -89,3 +89,26 @@ def check_memory(params: ModelParams, paths: int, name: str, dtype: torch.dtype 
             f"{per_path // 1024} KB per path in {str(dtype).removeprefix('torch.')}), more than "
             f"the {available / 1e9:.1f} GB available; allowed: at most {fit} paths here"
         )
+
+
+BYTES_PER_COLLOCATION_POINT = 256 * 1024  # a DGM solve's batch (measured ~175 KB, float32)
+
+
+def check_solve_memory(batch_size: int, available: int | None = None) -> None:
+    """Refuse a DGM batch whose residual graph cannot fit in memory, naming ``solve.batch_size``.
+
+    Examples:
+        >>> check_solve_memory(10**10, available=16 * 2**30)
+        Traceback (most recent call last):
+        ...
+        ValueError: solve.batch_size=10000000000 needs about 2621440.0 GB of memory (about 256 KB per collocation point), more than the 17.2 GB available; allowed: at most 65536 here
+    """
+    available = available_bytes() if available is None else available
+    if available is not None and batch_size * BYTES_PER_COLLOCATION_POINT > available:
+        need = batch_size * BYTES_PER_COLLOCATION_POINT
+        raise ValueError(
+            f"solve.batch_size={batch_size} needs about {need / 1e9:.1f} GB of memory (about "
+            f"{BYTES_PER_COLLOCATION_POINT // 1024} KB per collocation point), more than the "
+            f"{available / 1e9:.1f} GB available; allowed: at most "
+            f"{available // BYTES_PER_COLLOCATION_POINT} here"
+        )
