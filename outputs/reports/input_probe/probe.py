@@ -933,9 +933,10 @@ def _mentions(line: str, names: list[str]) -> bool:
 
 
 def message_cli(text: str, rc=None) -> str:
-    """The first line of what the user is told: the error line; else the exception line of
-    the (last) traceback; else the first line that is neither a log line, Hydra's
-    HYDRA_FULL_ERROR hint nor a Python warning; else the last line."""
+    """The first line of what the user is told: the error line; else (exit 0) the last line;
+    else the exception line of the (last) traceback; else, of the lines that are neither log
+    lines, Hydra's HYDRA_FULL_ERROR hint nor Python warnings, the first that reports a problem
+    (error, FAILED, INVALID, must, invalid, not found, Could not), else the first."""
     if rc is not None and rc < 0:
         return f"(no message: killed by signal {-rc})"
     lines = [l.rstrip() for l in text.splitlines() if l.strip()]
@@ -949,12 +950,14 @@ def message_cli(text: str, rc=None) -> str:
         for l in tail:
             if l.strip() and not l.startswith((" ", "\t")):
                 return l.rstrip()
-    for l in lines:
-        if LOG_LINE.match(l) or l.startswith("[20") or "HYDRA_FULL_ERROR" in l:
-            continue
-        if "Warning:" in l or l.lstrip().startswith("warnings.warn"):
-            continue
-        return l
+    plain = [l for l in lines if not (LOG_LINE.match(l) or l.startswith("[20")
+                                      or "HYDRA_FULL_ERROR" in l or "Warning:" in l
+                                      or l.lstrip().startswith("warnings.warn"))]
+    for l in plain:  # a line that reports a problem, if one does
+        if re.search(r"error|Error|FAILED|INVALID|must|invalid|not found|Could not", l):
+            return l.strip()
+    if plain:
+        return plain[0].strip()
     return lines[-1] if lines else ""
 
 
@@ -1149,7 +1152,8 @@ def worker(args) -> None:
         if ("No module named oversight_rl." in r.get("text", "")
                 or "No module named 'oversight_rl." in r.get("text", "")):
             why = (why + "; " if why else "") + "absent in this version"
-        note = "; ".join(x for x in (case.note, why, r.get("note_extra", "")) if x)
+        extra = r.get("note_extra", "")
+        note = "; ".join(x for x in (case.note, why, extra if extra != why else "") if x)
         rows.append({"id": case.id, "kind": case.kind,
                      "command": case.argv[0] if case.kind == "cli" else "library",
                      "input": case.shown(), "exit": rc, "message": message[:400],
