@@ -1171,7 +1171,9 @@ def write_outputs(out: Path, rows: list[dict], commit: str, root: Path, t: Path)
     with open(out / "results.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["id"])
         w.writeheader()
-        w.writerows(rows)
+        for row in rows:  # the temp folder written $T
+            w.writerow({k: v.replace(str(t), "$T") if isinstance(v, str) else v
+                        for k, v in row.items()})
     counts = {k: {c: 0 for c in CLASSES} for k in ("cli", "lib", "all")}
     for row in rows:
         counts[row["kind"]][row["class"]] += 1
