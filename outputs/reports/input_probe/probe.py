@@ -313,6 +313,9 @@ def build_cases(t: Path) -> list[Case]:
         check=check_compare_rows(runs / "co11", 2), note="valid")
     cli("co12", [C, str(fx / "nan_run"), "--out", str(runs / "co12")],
         ["nan_run", "summary.json", "objective"], note="a summary.json with NaN objectives")
+    cli("co13", [C, str(train), str(fx / "train_again"), "--out", str(runs / "co13")], [],
+        valid=True, check=check_compare_rows(runs / "co13", 3),
+        note="two trainings of the same method (Hawkes-PPO) and their Pure AI benchmark: 3 rows")
 
     # ---------------------------------------------------------------- study (9)
     St = "study"
@@ -693,6 +696,7 @@ def derive_fixtures(t: Path) -> None:
     import pickle
     (fx / "foreign.pt").write_bytes(pickle.dumps({"weights": [0.0, 0.0, 0.0]}))
     if (fx / "train").is_dir():
+        shutil.copytree(fx / "train", fx / "train_again", dirs_exist_ok=True)
         shutil.copytree(fx / "train", fx / "multi" / "0_seed=0", dirs_exist_ok=True)
         shutil.copytree(fx / "train", fx / "multi_truncated" / "0_seed=0", dirs_exist_ok=True)
         p = fx / "multi_truncated" / "0_seed=0" / "summary.json"
