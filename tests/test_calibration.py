@@ -16,7 +16,7 @@ import pytest
 import torch
 import yaml
 
-from oversight_rl.calibration.bootstrap import Process
+from oversight_rl.calibration.bootstrap import Process, studentized_interval
 from oversight_rl.calibration.fit import CalibrationConfig, calibrate
 from oversight_rl.calibration.goodness import time_rescaling
 from oversight_rl.calibration.history import histories
@@ -142,12 +142,36 @@ def test_the_bootstrap_simulator_runs_the_likelihoods_intensity():
     assert all(t["p_value"] > 0.01 for t in tests.values()), tests
 
 
-def test_the_bootstrap_p_values_come_with_the_fit_and_in_its_table(tmp_path):
-    log, _ = simulate_log(PARAMS, Schedule(), streams=40, seed=2)
-    fit = calibrate(log, PARAMS, CalibrationConfig(profile=[], bootstrap=4, bootstrap_seed=1))
+def test_the_bootstrap_t_interval_covers_where_the_wald_interval_does_not():
+    """The mean of 5 normal draws with the estimated sd: the bootstrap-t interval of a
+    parametric bootstrap (199 draws) covers at its 90% (the t statistic is a pivot), where
+    mean +- 1.645 se covers 82.5% (t with 4 degrees of freedom); 400 replications, MC se 0.015."""
+    rng = np.random.default_rng(11)
+    n, reps, draws, truth = 5, 400, 199, 3.0
+    wald = boot = 0
+    for _ in range(reps):
+        x = truth + 2.0 * rng.standard_normal(n)
+        mean, se = x.mean(), x.std(ddof=1) / np.sqrt(n)
+        star = mean + x.std(ddof=1) * rng.standard_normal((draws, n))
+        low, high = studentized_interval(mean, se, star.mean(1),
+                                         star.std(1, ddof=1) / np.sqrt(n), 0.9)
+        boot += low <= truth <= high
+        wald += abs(mean - truth) <= 1.645 * se
+    assert abs(boot / reps - 0.90) < 3 * 0.015, boot / reps
+    assert abs(wald / reps - 0.825) < 3 * 0.019, wald / reps
+    assert np.isnan(studentized_interval(0.0, 1.0, np.zeros(9), np.ones(9), 0.9)).all()
+
+
+def test_the_bootstrap_p_values_and_intervals_come_with_the_fit_and_in_its_table(tmp_path):
+    log, _ = simulate_log(PARAMS, Schedule(), streams=200, seed=2)
+    fit = calibrate(log, PARAMS, CalibrationConfig(profile=[], bootstrap=19, bootstrap_seed=1))
     for g in fit.goodness.values():
-        assert g["bootstrap_logs"] == 4 and g["bootstrap_p_value"] in (0.2, 0.4, 0.6, 0.8, 1.0)
-    assert "bootstrap p-value (4 logs)" in table(fit)
+        assert g["bootstrap_logs"] == 19 and 20 * g["bootstrap_p_value"] in range(1, 21)
+    for name in ("baseline_state", "baseline_action"):  # 19 fits, k = 1: min and max of t_b
+        e = fit.estimates[name]
+        assert e.bootstrap_low < e.value < e.bootstrap_high, e
+    assert "bootstrap p-value (19 logs)" in table(fit)
+    assert "90% bootstrap-t interval (19 logs)" in table(fit)
     with pytest.raises(ValueError, match="calibration.bootstrap needs calibration.microstep=null"):
         CalibrationConfig(bootstrap=9, microstep=0.01)
 

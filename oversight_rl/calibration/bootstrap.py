@@ -1,8 +1,9 @@
-"""A calibrated time-rescaling check: the parametric bootstrap of the KS statistics
-(docs/calibration.md). With estimated parameters the KS p-values are conservative (the fit
-pulls the rescaled gaps towards uniform); the bootstrap simulates logs at the estimate under
-the observed log's own supervision record (each stream's horizon, regimes and efforts), fits
-each as the log was fitted and compares the log's KS statistics with theirs.
+"""The parametric bootstrap (docs/calibration.md): logs simulated at the estimate under the
+observed log's own supervision record (each stream's horizon, regimes and efforts), each fitted
+as the log was. Their KS statistics calibrate the time-rescaling check (with estimated
+parameters the plain KS p-values are conservative: the fit pulls the rescaled gaps towards
+uniform); their estimates and standard errors give studentized (bootstrap-t) intervals, which
+follow the estimates' finite-sample spread where the observed information understates it.
 
 The incidents are simulated by Ogata's thinning of the continuous-time intensity
 
@@ -16,10 +17,13 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
 from oversight_rl.calibration.log import IncidentLog, Stream
+
+T = TypeVar("T")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,15 +70,29 @@ class Process:
         return IncidentLog(tuple(self.simulate(s, rng) for s in log.streams))
 
 
-def bootstrap_p_values(observed: dict[str, float], process: Process, log: IncidentLog,
-                       ks_of: Callable[[IncidentLog], dict[str, float]], replications: int,
-                       seed: int) -> dict[str, float]:
-    """Per type, ``(1 + #{b: KS_b >= KS_observed}) / (replications + 1)``, ``KS_b`` the
-    statistics ``ks_of`` gives for logs simulated by ``process`` on ``log``'s record."""
+def simulated_fits(process: Process, log: IncidentLog, fit_of: Callable[[IncidentLog], T],
+                   replications: int, seed: int) -> list[T]:
+    """``fit_of`` each of ``replications`` logs simulated by ``process`` on ``log``'s record."""
     rng = np.random.default_rng(seed)
-    exceed = dict.fromkeys(observed, 0)
-    for _ in range(replications):
-        simulated = ks_of(process.simulate_log(log, rng))
-        for name, value in observed.items():
-            exceed[name] += int(simulated[name] >= value)
-    return {name: (1 + exceed[name]) / (replications + 1) for name in observed}
+    return [fit_of(process.simulate_log(log, rng)) for _ in range(replications)]
+
+
+def p_values(observed: dict[str, float], simulated: list[dict[str, float]]) -> dict[str, float]:
+    """Per type, ``(1 + #{b: KS_b >= KS_observed}) / (B + 1)`` over the ``B`` simulated logs'
+    statistics."""
+    return {name: (1 + sum(s[name] >= value for s in simulated)) / (len(simulated) + 1)
+            for name, value in observed.items()}
+
+
+def studentized_interval(value: float, se: float, values: np.ndarray, ses: np.ndarray,
+                         level: float) -> tuple[float, float]:
+    """The bootstrap-t interval ``[value - t_high se, value - t_low se]``: ``t_low`` and
+    ``t_high`` are the ``k``-th smallest and largest of ``t_b = (value_b - value) / se_b`` over
+    the simulated fits with a standard error, ``k = floor((B + 1)(1 - level) / 2)``; NaN where
+    ``se`` is not finite or ``k < 1`` (too few fits for the level)."""
+    finite = np.isfinite(values) & np.isfinite(ses) & (ses > 0)
+    t = np.sort((values[finite] - value) / ses[finite])
+    k = int(np.floor((len(t) + 1) * (1.0 - level) / 2.0 + 1e-9))
+    if not np.isfinite(se) or k < 1:
+        return np.nan, np.nan
+    return value - t[-k] * se, value - t[k - 1] * se

@@ -15,7 +15,12 @@ import numpy as np
 import torch
 from scipy import optimize, stats
 
-from oversight_rl.calibration.bootstrap import Process, bootstrap_p_values
+from oversight_rl.calibration.bootstrap import (
+    Process,
+    p_values,
+    simulated_fits,
+    studentized_interval,
+)
 from oversight_rl.calibration.goodness import time_rescaling
 from oversight_rl.calibration.history import histories
 from oversight_rl.calibration.likelihood import (
@@ -54,8 +59,8 @@ class CalibrationConfig:
             microstep (``env.params.microstep``) for the exact likelihood of the simulator's
             discretisation, whose intensity is frozen on each microstep (logs it simulated).
         max_iterations: the optimiser's iteration limit.
-        bootstrap: logs simulated at the estimate for the KS check's bootstrap p-values (0:
-            none; each is one more fit, without profiles).
+        bootstrap: logs simulated at the estimate for the KS check's bootstrap p-values and
+            the bootstrap-t intervals (0: none; each is one more fit, without profiles).
         bootstrap_seed: the seed of those simulations.
     """
 
@@ -84,8 +89,9 @@ class CalibrationConfig:
 
 @dataclass
 class Interval:
-    """An estimate with its standard error and Wald interval (NaN where it has none), and its
-    profile-likelihood interval where one was asked for."""
+    """An estimate with its standard error and Wald interval (NaN where it has none), its
+    profile-likelihood interval where one was asked for, and its bootstrap-t interval with
+    ``calibration.bootstrap``."""
 
     value: float
     se: float
@@ -93,6 +99,8 @@ class Interval:
     high: float
     profile_low: float = math.nan
     profile_high: float = math.nan
+    bootstrap_low: float = math.nan
+    bootstrap_high: float = math.nan
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -232,7 +240,7 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
                                      allow_explosive=base.allow_explosive or explosive_tail)
     goodness, rescaled = time_rescaling(ll, theta)
     if config.bootstrap:
-        _bootstrap(goodness, log, base, config, result.x)
+        _bootstrap(goodness, estimates, branching, log, base, config, result.x)
     return Calibration(
         estimates=estimates, at_bound=at_bound, covariance=covariance, branching=branching,
         goodness=goodness, rescaled=rescaled, log_likelihood=top, level=config.level,
@@ -242,23 +250,31 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
         iterations=int(result.nit), params=params, warnings=warnings)
 
 
-def _bootstrap(goodness: dict[str, dict], log: IncidentLog, base: ModelParams,
+def _bootstrap(goodness: dict[str, dict], estimates: dict[str, Interval],
+               branching: dict[str, Interval], log: IncidentLog, base: ModelParams,
                config: CalibrationConfig, x: np.ndarray) -> None:
-    """Adds each type's bootstrap p-value to ``goodness`` (see :mod:`.bootstrap`)."""
+    """Adds each type's bootstrap p-value to ``goodness`` and the bootstrap-t interval to each
+    estimate and branching ratio (see :mod:`.bootstrap`)."""
     values = dict(zip(PARAMETERS, x.tolist()))
     weights = fit_shape(base, values["kernel_rho"], values["kernel_beta"]).weights
     process = Process(mu=x[:2], excitation=x[2:6].reshape(2, 2), weights=weights,
                       rates=base.filter_rates, ai_effort=base.ai_effort)
     refit = dataclasses.replace(config, profile=[], bootstrap=0)
-
-    def ks_of(simulated: IncidentLog) -> dict[str, float]:
-        return {k: g["ks"] for k, g in calibrate(simulated, base, refit).goodness.items()}
-
+    fits = simulated_fits(process, log, lambda simulated: calibrate(simulated, base, refit),
+                          config.bootstrap, config.bootstrap_seed)
     observed = {k: g["ks"] for k, g in goodness.items() if g["gaps"]}
-    p = bootstrap_p_values(observed, process, log, ks_of, config.bootstrap,
-                           config.bootstrap_seed)
+    p = p_values(observed, [{k: f.goodness[k]["ks"] for k in observed} for f in fits])
     for name, value in p.items():
         goodness[name].update(bootstrap_p_value=value, bootstrap_logs=config.bootstrap)
+    lower = dict(zip(PARAMETERS, (b[0] for b in BOUNDS)))
+    for table, of in ((estimates, lambda f: f.estimates), (branching, lambda f: f.branching)):
+        for name, e in table.items():
+            draws = np.array([(of(f)[name].value, of(f)[name].se) for f in fits])
+            low, high = studentized_interval(e.value, e.se, draws[:, 0], draws[:, 1],
+                                             config.level)
+            if lower.get(name) is not None:
+                low = max(low, lower[name])
+            table[name] = dataclasses.replace(e, bootstrap_low=low, bootstrap_high=high)
 
 
 def _free(x: np.ndarray) -> np.ndarray:

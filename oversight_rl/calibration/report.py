@@ -41,25 +41,30 @@ def table(fit: Calibration) -> str:
     pct = f"{100 * fit.level:g}%"
     n_s, n_a = fit.incidents
     state = "converged" if fit.converged else "NOT CONVERGED"
+    boot = next((g["bootstrap_logs"] for g in fit.goodness.values() if "bootstrap_logs" in g), 0)
+    boot_head = f" {pct} bootstrap-t interval ({boot} logs) |" if boot else ""
     lines = [(f"{fit.streams} streams, {fit.observed_time:g} time units, {n_s} state and {n_a} "
               f"action incidents; fitted in {fit.fit_seconds:.2f} s ({fit.iterations} "
               f"iterations, {state})"), "",
              (f"| parameter | field | estimate | standard error | {pct} Wald interval | "
-              f"{pct} profile-likelihood interval |"),
-             "|---|---|---|---|---|---|"]
+              f"{pct} profile-likelihood interval |{boot_head}"),
+             "|---|---|---|---|---|---|" + ("---|" if boot else "")]
+
+    def boot_cell(e) -> str:
+        return f" [{e.bootstrap_low:.4f}, {e.bootstrap_high:.4f}] |" if boot else ""
+
     for symbol, name in zip(SYMBOLS, PARAMETERS):
         e = fit.estimates[name]
         bound = " (at its bound)" if name in fit.at_bound else ""
         profile = ("" if np.isnan(e.profile_low) else
                    f"[{e.profile_low:.4f}, {e.profile_high:.4f}]")
         lines.append(f"| {symbol} | {name} | {e.value:.4f}{bound} | {e.se:.4f} | "
-                     f"[{e.low:.4f}, {e.high:.4f}] | {profile} |")
+                     f"[{e.low:.4f}, {e.high:.4f}] | {profile} |{boot_cell(e)}")
     labels = {"power_law": "branching ratio (power law: rho(A) / (rho (beta - 1)))",
               "mixture": "branching ratio (fitted mixture: rho(A) sum_k w_k / beta_k)"}
     for key, b in fit.branching.items():
         lines.append(f"| {labels[key]} | | {b.value:.4f} | {b.se:.4f} | "
-                     f"[{b.low:.4f}, {b.high:.4f}] (delta method) | |")
-    boot = next((g["bootstrap_logs"] for g in fit.goodness.values() if "bootstrap_logs" in g), 0)
+                     f"[{b.low:.4f}, {b.high:.4f}] (delta method) | |{boot_cell(b)}")
     extra = f" bootstrap p-value ({boot} logs) |" if boot else ""
     lines += ["", f"| time-rescaling check | KS statistic | p-value |{extra} gaps |",
               "|---|---|---|" + ("---|" if boot else "") + "---|"]
@@ -75,14 +80,15 @@ def write_estimates_csv(path: Path, fit: Calibration) -> None:
     with path.open("w", newline="") as handle:
         out = csv.writer(handle)
         out.writerow(["parameter", "field", "estimate", "se", "wald_low", "wald_high",
-                      "profile_low", "profile_high", "at_bound"])
+                      "profile_low", "profile_high", "bootstrap_low", "bootstrap_high",
+                      "at_bound"])
         for symbol, name in zip(SYMBOLS, PARAMETERS):
             e = fit.estimates[name]
             out.writerow([symbol, name, e.value, e.se, e.low, e.high, e.profile_low,
-                          e.profile_high, name in fit.at_bound])
+                          e.profile_high, e.bootstrap_low, e.bootstrap_high, name in fit.at_bound])
         for key, b in fit.branching.items():
             out.writerow([f"branching_ratio_{key}", "", b.value, b.se, b.low, b.high, "", "",
-                          False])
+                          b.bootstrap_low, b.bootstrap_high, False])
 
 
 def qq_figure(path: Path, fit: Calibration) -> None:
