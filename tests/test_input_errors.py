@@ -66,6 +66,8 @@ ONE_LINE_ERRORS = [
      "policy.switch_rate=9.0 is out of range; allowed: [0.0, 2.0] (env.params.switch_rate_max)"),
     ("evaluate", [*FEW, "eval.paths=200000000"], "eval.paths=200000000 needs about"),
     ("evaluate", [*FEW, "env.params.horizon=1e6"], "ModelParams.horizon=1000000.0 needs"),
+    ("evaluate", [*FEW, "env.params.human_cost_scale=1e300"],
+     r"ModelParams.human_cost_scale=1e+300 is out of range; allowed: [0, 1000]"),
     ("evaluate", [*FEW, "hydra.run.dir=/proc/oversight_rl_test"], "cannot write"),
     ("train", ["experiment=smoke", "collector.envs=100000000"], "collector.envs=100000000"),
     ("train", ["experiment=smoke", "algo.actor_lr=inf"], "algo.actor_lr=inf is out of range"),
@@ -194,6 +196,11 @@ def test_model_params_are_frozen_and_checked_like_the_command_line():
     with pytest.raises(ValueError, match="branching ratio"):
         EnvConfig(params=ModelParams(excitation_scale=2.0))
     assert ModelParams(excitation_scale=2.0, allow_explosive=True).branching_ratio == 1.0
+    for name in ("human_cost_scale", "switch_fee", "qv_penalty"):  # costs: at most 1e3
+        with pytest.raises(ValueError, match=rf"ModelParams.{name}=1000.5 is out of range; "
+                                             r"allowed: \[0, 1000\]"):
+            ModelParams(**{name: 1000.5})
+        assert getattr(ModelParams(**{name: 1000.0}), name) == 1000.0
     q = ModelParams(excitation_scale=np.float32(1.5), n_filters=np.int64(20))
     assert type(q.excitation_scale) is float and q.excitation_scale == 1.5
     assert type(q.n_filters) is int

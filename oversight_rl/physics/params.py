@@ -177,7 +177,8 @@ class ModelParams:
         for name in positive:
             _check(name, getattr(self, name) > 0, "(0, inf)", getattr(self, name))
         for name in non_negative:
-            _check(name, getattr(self, name) >= 0, "[0, inf)", getattr(self, name))
+            high = COST_MAX if name in COSTS else math.inf
+            _check(name, 0 <= getattr(self, name) <= high, f"[0, {high:g}]", getattr(self, name))
         _check("ai_effort", 0 <= self.ai_effort <= 1, "[0, 1]", self.ai_effort)
         _check(
             "state_mark_high",
@@ -337,6 +338,14 @@ def as_params(value: ModelParams | Mapping | None, name: str = "params") -> Mode
 
 def _tanh(x):
     return x.tanh() if hasattr(x, "tanh") else np.tanh(x)
+
+
+# the costs and their scales: the objective is about -100 at the defaults; a cost above 1e3 per
+# unit time makes it 1e3 to 1e4 times larger, where float32 sums lose the third decimal that
+# the reports print (docs/model.md 3)
+COSTS = ("human_fixed_cost", "human_action_cost", "human_effort_cost", "ai_fixed_cost",
+         "qv_penalty", "switch_rate_cost", "switch_fee", "human_cost_scale", "switch_fee_scale")
+COST_MAX = 1e3
 
 
 def _check(name: str, ok: bool, allowed: str, value) -> None:
