@@ -5,6 +5,7 @@ file's round trip into ``evaluate``."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -142,6 +143,38 @@ def test_the_bootstrap_simulator_runs_the_likelihoods_intensity():
     assert all(t["p_value"] > 0.01 for t in tests.values()), tests
 
 
+def test_the_discretised_bootstrap_simulator_is_the_simulators_process():
+    """On the record of a simulator log (excitation x1.5), the discretised Ogata-free simulation:
+    its counts match the microstep likelihood's compensators at the true parameters, and its
+    counts per type and half of the horizon match the project's simulator (two-sample z < 3)."""
+    params = ModelParams(excitation_scale=1.5)
+    record, _ = simulate_log(params, Schedule(), streams=1500, seed=4)
+    log = _process(params).simulate_log(record, np.random.default_rng(5), microstep=0.01)
+    ll = LogLikelihood(histories(log, params.filter_rates, params.ai_effort, 0.01),
+                       MixtureKernel(params))
+    truth = torch.tensor([getattr(params, n) for n in PARAMETERS[:2]]
+                         + list(params.excitation_matrix.ravel())
+                         + [params.kernel_rho, params.kernel_beta], dtype=torch.float64)
+    with torch.no_grad():
+        residual = np.array([np.bincount(s.types, minlength=2) for s in log.streams]) - \
+            ll.compensators_at_ends(truth).numpy()
+    z = residual.mean(0) / (residual.std(0, ddof=1) / np.sqrt(len(residual)))
+    assert (np.abs(z) < 3).all(), z
+
+    def halves(g: IncidentLog) -> np.ndarray:  # [streams, 4]: S and A counts in [0, 4), [4, 8)
+        return np.array([[np.sum((s.types == k) & ((s.times >= 4) == late)) for k in (0, 1)
+                          for late in (False, True)] for s in g.streams], dtype=float)
+
+    ours, theirs = halves(log), halves(record)
+    z = (ours.mean(0) - theirs.mean(0)) / np.sqrt(ours.var(0) / len(ours)
+                                                  + theirs.var(0) / len(theirs))
+    assert (np.abs(z) < 3).all(), z
+    off_grid = dataclasses.replace(record.streams[0],
+                                   starts=record.streams[0].starts + 0.003)
+    with pytest.raises(ValueError, match="off the microstep grid"):
+        _process(params).simulate_log(IncidentLog((off_grid,)), np.random.default_rng(0), 0.01)
+
+
 def test_the_bootstrap_t_interval_covers_where_the_wald_interval_does_not():
     """The mean of 5 normal draws with the estimated sd: the bootstrap-t interval of a
     parametric bootstrap (199 draws) covers at its 90% (the t statistic is a pivot), where
@@ -172,8 +205,6 @@ def test_the_bootstrap_p_values_and_intervals_come_with_the_fit_and_in_its_table
         assert e.bootstrap_low < e.value < e.bootstrap_high, e
     assert "bootstrap p-value (19 logs)" in table(fit)
     assert "90% bootstrap-t interval (19 logs)" in table(fit)
-    with pytest.raises(ValueError, match="calibration.bootstrap needs calibration.microstep=null"):
-        CalibrationConfig(bootstrap=9, microstep=0.01)
 
 
 def test_a_log_written_and_read_back_is_the_same_log(tmp_path):

@@ -66,15 +66,66 @@ class Process:
                                    types=np.asarray(types, dtype=int),
                                    marks=np.full(len(times), np.nan))
 
-    def simulate_log(self, log: IncidentLog, rng: np.random.Generator) -> IncidentLog:
+    def simulate_log(self, log: IncidentLog, rng: np.random.Generator,
+                     microstep: float | None = None) -> IncidentLog:
+        """Incidents on ``log``'s record: continuous time, or the simulator's discretisation."""
+        if microstep is not None:
+            return self.simulate_microsteps(log, rng, microstep)
         return IncidentLog(tuple(self.simulate(s, rng) for s in log.streams))
+
+    def simulate_microsteps(self, log: IncidentLog, rng: np.random.Generator,
+                            microstep: float) -> IncidentLog:
+        """The simulator's discretisation (docs/model.md 5), all streams at once: on each
+        microstep the intensity is frozen at its start (the filters of the incidents of earlier
+        microsteps, the effort of the piece there), its counts are Poisson, and its incidents
+        fall uniformly on it and excite only later microsteps. The record's pieces must start on
+        the microstep grid (as the simulator's do)."""
+        streams, dt = log.streams, microstep
+        horizon = np.array([s.horizon for s in streams])
+        steps = int(np.ceil(horizon.max() / dt - 1e-9))
+        damping = np.zeros((steps, len(streams)))
+        for i, s in enumerate(streams):
+            cells = s.starts / dt
+            if np.abs(cells - np.round(cells)).max() > 1e-6:
+                raise ValueError(f"stream {s.name}: a supervision piece starts off the microstep "
+                                 f"grid (microstep={dt}); the discretised bootstrap needs "
+                                 "pieces on it (or calibration.microstep=null)")
+            piece = np.searchsorted(np.round(cells), np.arange(steps), side="right") - 1
+            damping[:, i] = (1.0 - s.effective_effort(self.ai_effort))[piece]
+        z = np.zeros((len(streams), 2, len(self.rates)))
+        decay = np.exp(-self.rates * dt)
+        found = []  # (stream, time, type) of each microstep's incidents
+        for m in range(steps):
+            start = m * dt
+            length = np.clip(horizon - start, 0.0, dt)
+            rate = self.mu + damping[m][:, None] * ((z @ self.weights) @ self.excitation.T)
+            counts = rng.poisson(rate * length[:, None])
+            z *= decay
+            if counts.any():
+                where, kind = np.nonzero(counts)
+                many = counts[where, kind]
+                where, kind = np.repeat(where, many), np.repeat(kind, many)
+                when = start + rng.random(len(where)) * length[where]
+                np.add.at(z, (where, kind), np.exp(-self.rates * (start + dt - when)[:, None]))
+                found.append((where, when, kind))
+        where, when, kind = ((np.concatenate(a) for a in zip(*found)) if found else
+                             (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=int)))
+        out = []
+        for i, s in enumerate(streams):
+            mine = where == i
+            order = np.argsort(when[mine], kind="stable")
+            out.append(dataclasses.replace(
+                s, times=when[mine][order], types=kind[mine][order].astype(int),
+                marks=np.full(int(mine.sum()), np.nan)))
+        return IncidentLog(tuple(out))
 
 
 def simulated_fits(process: Process, log: IncidentLog, fit_of: Callable[[IncidentLog], T],
-                   replications: int, seed: int) -> list[T]:
-    """``fit_of`` each of ``replications`` logs simulated by ``process`` on ``log``'s record."""
+                   replications: int, seed: int, microstep: float | None = None) -> list[T]:
+    """``fit_of`` each of ``replications`` logs simulated by ``process`` on ``log``'s record
+    (in continuous time, or on the ``microstep`` grid)."""
     rng = np.random.default_rng(seed)
-    return [fit_of(process.simulate_log(log, rng)) for _ in range(replications)]
+    return [fit_of(process.simulate_log(log, rng, microstep)) for _ in range(replications)]
 
 
 def p_values(observed: dict[str, float], simulated: list[dict[str, float]]) -> dict[str, float]:

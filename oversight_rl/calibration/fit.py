@@ -78,9 +78,6 @@ class CalibrationConfig:
             check_range("calibration.microstep", self.microstep, 0.0, low_open=True)
         check_range("calibration.bootstrap", self.bootstrap, 0, integer=True)
         check_range("calibration.bootstrap_seed", self.bootstrap_seed, 0, SEED_MAX, integer=True)
-        if self.bootstrap and self.microstep is not None:
-            raise ValueError("calibration.bootstrap needs calibration.microstep=null (the "
-                             "bootstrap simulates the continuous-time model)")
         for name in self.profile:
             if name not in PARAMETERS:
                 raise ValueError(f"calibration.profile: {name!r} is not an estimated "
@@ -261,7 +258,7 @@ def _bootstrap(goodness: dict[str, dict], estimates: dict[str, Interval],
                       rates=base.filter_rates, ai_effort=base.ai_effort)
     refit = dataclasses.replace(config, profile=[], bootstrap=0)
     fits = simulated_fits(process, log, lambda simulated: calibrate(simulated, base, refit),
-                          config.bootstrap, config.bootstrap_seed)
+                          config.bootstrap, config.bootstrap_seed, config.microstep)
     observed = {k: g["ks"] for k, g in goodness.items() if g["gaps"]}
     p = p_values(observed, [{k: f.goodness[k]["ks"] for k in observed} for f in fits])
     for name, value in p.items():
