@@ -2,8 +2,7 @@
 observed log's own supervision record (each stream's horizon, regimes and efforts), each fitted
 as the log was. Their KS statistics calibrate the time-rescaling check (with estimated
 parameters the plain KS p-values are conservative: the fit pulls the rescaled gaps towards
-uniform); their estimates and standard errors give studentized (bootstrap-t) intervals, which
-follow the estimates' finite-sample spread where the observed information understates it.
+uniform); their estimates and standard errors give studentized (bootstrap-t) intervals.
 
 The incidents are simulated by Ogata's thinning of the continuous-time intensity
 

@@ -4,6 +4,8 @@ effort 0.3 on [0, 4) and 0.7 on [4, 8) under the Human, switching intensity 0.5,
 streams starting under the AI).
 
     python outputs/reports/calibration/study.py replicate --jobs 2      # results/replications.csv
+    python outputs/reports/calibration/study.py profiles --jobs 2       # results/profiles.csv
+    python outputs/reports/calibration/study.py intervals --jobs 2      # results/intervals_*.csv
     python outputs/reports/calibration/study.py misspecified --jobs 2   # results/misspecified.csv
     python outputs/reports/calibration/study.py bootstrap --jobs 2      # results/bootstrap.csv
     python outputs/reports/calibration/study.py timing                  # results/timing.json
@@ -118,7 +120,7 @@ def _claim_effort(log, schedule):
 
 
 def _replicate(task: tuple, likelihoods: tuple[str, ...] = tuple(LIKELIHOODS),
-               profiles: bool = True) -> list[dict]:
+               profiled: tuple[str, ...] = PROFILED) -> list[dict]:
     from oversight_rl.calibration.fit import CalibrationConfig, calibrate
     from oversight_rl.physics import ModelParams
 
@@ -129,12 +131,70 @@ def _replicate(task: tuple, likelihoods: tuple[str, ...] = tuple(LIKELIHOODS),
     rows = []
     for name in likelihoods:  # profiles for the exact likelihood only
         microstep = LIKELIHOODS[name]
-        settings = CalibrationConfig(profile=list(PROFILED) if microstep and profiles else [],
+        settings = CalibrationConfig(profile=list(profiled) if microstep else [],
                                      microstep=microstep)
         fit = calibrate(log, ModelParams(excitation_scale=scale), settings)
         rows.append(_row(fit, config=config, streams=size, rep=rep, seed=seed, likelihood=name,
                          invalid=invalid))
     return rows
+
+
+def _intervals(task: tuple, logs: int = 39, likelihood: str = "continuous") -> list[dict]:
+    """One log fitted with ``logs`` bootstrap logs (bootstrap-t intervals). ``continuous``: a
+    log of the continuous-time model at the truth, on the supervision record of the
+    simulator's log of the same seed, and the continuous likelihood; ``microstep``: the log of
+    ``replicate`` (same seed: the same fit and Wald intervals) with the exact likelihood and
+    the discretised bootstrap."""
+    from oversight_rl.calibration.bootstrap import Process
+    from oversight_rl.calibration.fit import CalibrationConfig, calibrate
+    from oversight_rl.physics import ModelParams
+    from oversight_rl.physics.kernel import fit_kernel
+
+    config, size, rep = task
+    ci, scale = list(CONFIGS).index(config), CONFIGS[config]
+    p = ModelParams(excitation_scale=scale)
+    if likelihood == "microstep":
+        seed = _seed(0, ci, size, rep)
+        log, invalid = _simulate(scale, size, seed)
+    else:
+        seed = _seed(10, ci, size, rep)
+        record, invalid = _simulate(scale, size, seed)
+        process = Process(np.array(p.baseline), p.excitation_matrix, fit_kernel(p).weights,
+                          p.filter_rates, p.ai_effort)
+        log = process.simulate_log(record, np.random.default_rng(seed))
+    fit = calibrate(log, p, CalibrationConfig(profile=[], bootstrap=logs, bootstrap_seed=seed,
+                                              microstep=LIKELIHOODS[likelihood]))
+    row = _row(fit, config=config, streams=size, rep=rep, seed=seed, likelihood=likelihood,
+               invalid=invalid, bootstrap_logs=logs)
+    for table in (fit.estimates, fit.branching):
+        for name, e in table.items():
+            key = name if table is fit.estimates else f"branching_{name}"
+            row.update({f"{key}_bootstrap_low": e.bootstrap_low,
+                        f"{key}_bootstrap_high": e.bootstrap_high})
+    return [row]
+
+
+def _model_logs(task: tuple) -> list[dict]:
+    """The record of ``replicate``'s log (same seed) with its incidents simulated again by the
+    model's own discretisation (``Process.simulate_microsteps`` at the truth), fitted with the
+    exact likelihood: is the simulator's spread of the estimates the model's?"""
+    from oversight_rl.calibration.bootstrap import Process
+    from oversight_rl.calibration.fit import CalibrationConfig, calibrate
+    from oversight_rl.physics import ModelParams
+    from oversight_rl.physics.kernel import fit_kernel
+
+    config, size, rep = task
+    ci, scale = list(CONFIGS).index(config), CONFIGS[config]
+    p = ModelParams(excitation_scale=scale)
+    seed = _seed(0, ci, size, rep)
+    record, invalid = _simulate(scale, size, seed)
+    process = Process(np.array(p.baseline), p.excitation_matrix, fit_kernel(p).weights,
+                      p.filter_rates, p.ai_effort)
+    microstep = LIKELIHOODS["microstep"]
+    log = process.simulate_log(record, np.random.default_rng(seed + 7), microstep)
+    fit = calibrate(log, p, CalibrationConfig(profile=[], microstep=microstep))
+    return [_row(fit, config=config, streams=size, rep=rep, seed=seed, likelihood="microstep",
+                 invalid=invalid)]
 
 
 def _misspecified(task: tuple, likelihoods: tuple[str, ...] = tuple(LIKELIHOODS)) -> list[dict]:
@@ -198,10 +258,79 @@ def _run_tasks(worker, tasks: list[tuple], path: Path, key: tuple[str, ...], job
 
 def replicate(args) -> None:
     tasks = [(c, n, r) for c in args.configs for n in args.sizes for r in range(args.reps)]
-    _run_tasks(partial(_replicate, likelihoods=tuple(args.likelihoods), profiles=args.profiles),
+    _run_tasks(partial(_replicate, likelihoods=tuple(args.likelihoods),
+                       profiled=PROFILED if args.profiles else ()),
                tasks,
                RESULTS / "replications.csv", ("config", "streams", "rep"), args.jobs,
                args.likelihoods)
+
+
+def profiles(args) -> None:
+    """The logs of ``replicate`` (same seeds), fitted with the exact likelihood and a profile
+    interval for every parameter: results/profiles.csv."""
+    from oversight_rl.calibration.likelihood import PARAMETERS
+
+    tasks = [(c, n, r) for c in args.configs for n in args.sizes for r in range(args.reps)]
+    _run_tasks(partial(_replicate, likelihoods=("microstep",), profiled=tuple(PARAMETERS)),
+               tasks, RESULTS / "profiles.csv", ("config", "streams", "rep"), args.jobs,
+               ["microstep"])
+
+
+def intervals(args) -> None:
+    """Bootstrap-t against Wald intervals: results/intervals_<likelihood>.csv."""
+    tasks = [(c, n, r) for c in args.configs for n in args.sizes for r in range(args.reps)]
+    for likelihood in args.likelihoods:
+        _run_tasks(partial(_intervals, logs=args.logs, likelihood=likelihood), tasks,
+                   RESULTS / f"intervals_{likelihood}.csv", ("config", "streams", "rep"),
+                   args.jobs, [likelihood])
+
+
+def model_logs(args) -> None:
+    """``replicate``'s records with the model's own discretised incidents: results/model_logs.csv."""
+    tasks = [(c, n, r) for c in args.configs for n in args.sizes for r in range(args.reps)]
+    _run_tasks(_model_logs, tasks, RESULTS / "model_logs.csv", ("config", "streams", "rep"),
+               args.jobs, ["microstep"])
+
+
+def multistart(args) -> None:
+    """Is the estimate the likelihood's global maximum? The ``--reps`` fits of ``replicate``
+    (exact likelihood, ``--configs`` / ``--sizes``) whose ``rho`` is furthest from the truth in
+    standard errors, refitted from the truth and from three other kernel shapes:
+    results/multistart.csv (the best refit's log-likelihood gain over the estimate)."""
+    import torch
+
+    from oversight_rl.calibration.fit import BOUNDS, Maximiser
+    from oversight_rl.calibration.history import histories
+    from oversight_rl.calibration.likelihood import PARAMETERS, LogLikelihood, MixtureKernel
+    from oversight_rl.physics import ModelParams
+
+    torch.set_num_threads(1)
+    out = []
+    for config in args.configs:
+        scale = CONFIGS[config]
+        base, truth = ModelParams(excitation_scale=scale), _true_values(scale)
+        start = np.array([truth[p] for p in PARAMETERS])
+        for size in args.sizes:
+            fits = [r for r in _read(RESULTS / "replications.csv") if r["config"] == config
+                    and r["streams"] == size and r["likelihood"] == "microstep"]
+            fits.sort(key=lambda r: -abs(r["kernel_rho"] - truth["kernel_rho"])
+                      / r["kernel_rho_se"])
+            for r in fits[:args.reps]:
+                log, _ = _simulate(scale, size, int(r["seed"]))
+                ll = LogLikelihood(histories(log, base.filter_rates, base.ai_effort,
+                                             LIKELIHOODS["microstep"]), MixtureKernel(base))
+                estimate = np.array([r[p] for p in PARAMETERS])
+                top = float(ll(torch.tensor(estimate, dtype=torch.float64)))
+                best, x = max((Maximiser(ll, 2000)(np.r_[start[:6], shape], list(BOUNDS))
+                               for shape in ((2.0, 1.5), (0.5, 4.0), (8.0, 0.8), (1.0, 2.0))),
+                              key=lambda fit: fit[0])
+                out.append({"config": config, "streams": size, "rep": int(r["rep"]),
+                            "rho_error_in_se": (r["kernel_rho"] - truth["kernel_rho"])
+                            / r["kernel_rho_se"], "kernel_rho": r["kernel_rho"],
+                            "kernel_beta": r["kernel_beta"], "log_likelihood": top,
+                            "best_refit_gain": best - top, "refit_rho": x[6], "refit_beta": x[7]})
+                print(out[-1], flush=True)
+    _write_csv(RESULTS / "multistart.csv", out)
 
 
 def misspecified(args) -> None:
@@ -278,7 +407,7 @@ def summarise(args) -> None:
     for config, scale in CONFIGS.items():
         truth = _true_values(scale)
         for likelihood in LIKELIHOODS:
-            for size in SIZES:
+            for size in sorted({int(r["streams"]) for r in rows}):
                 mine = [r for r in rows if r["config"] == config and r["likelihood"] == likelihood
                         and r["streams"] == size]
                 if not mine:
@@ -320,6 +449,80 @@ def summarise(args) -> None:
         _misspecified_tables(_read(RESULTS / "misspecified.csv"), rows)
     if (RESULTS / "bootstrap.csv").is_file():
         _bootstrap_table(_read(RESULTS / "bootstrap.csv"))
+    if (RESULTS / "profiles.csv").is_file():
+        _interval_table(_read(RESULTS / "profiles.csv"), "profile", TABLES / "profiles.md")
+    bootstrapped = [r for lk in LIKELIHOODS if (RESULTS / f"intervals_{lk}.csv").is_file()
+                    for r in _read(RESULTS / f"intervals_{lk}.csv")]
+    if bootstrapped:
+        _interval_table(bootstrapped, "bootstrap", TABLES / "intervals.md")
+    _logs_table(rows, bootstrapped)
+
+
+def _logs_table(replications: list[dict], bootstrapped: list[dict]) -> None:
+    """Excitation x1.5: the Wald coverage and the estimates' sd / mean SE on the simulator's
+    logs, the model's own discretised logs on the same records, and continuous-time logs."""
+    from oversight_rl.calibration.likelihood import PARAMETERS, SYMBOLS
+
+    def of(rows, likelihood, size):
+        return [r for r in rows if r["config"] == "excitation_1.5"
+                and r["likelihood"] == likelihood and r["streams"] == size]
+
+    model = _read(RESULTS / "model_logs.csv") if (RESULTS / "model_logs.csv").is_file() else []
+    kinds = [("simulator's logs, exact likelihood, 1,000", of(replications, "microstep", 1000)),
+             ("model's discretised logs, same records, exact, 1,000", of(model, "microstep", 1000)),
+             ("continuous-time logs, continuous likelihood, 1,000",
+              of(bootstrapped, "continuous", 1000)),
+             ("simulator's logs, exact likelihood, 4,000", of(replications, "microstep", 4000))]
+    kinds = [(label, rows) for label, rows in kinds if rows]
+    truth = _true_values(CONFIGS["excitation_1.5"])
+    out = ["| parameter | truth | " + " | ".join(f"{label} ({len(rows)} fits)"
+                                                for label, rows in kinds) + " |",
+           "|---|---|" + "---|" * len(kinds)]
+    for name, symbol in zip(PARAMETERS, SYMBOLS):
+        t, cells = truth[name], []
+        for _, rows in kinds:
+            est = np.array([r[name] for r in rows])
+            low = np.array([r[f"{name}_low"] for r in rows])
+            high = np.array([r[f"{name}_high"] for r in rows])
+            se = np.array([r[f"{name}_se"] for r in rows])
+            cover = float(np.mean((low <= t) & (t <= high)))
+            cells.append(f"{cover:.2f} (sd {np.std(est):.4f}, SE {np.nanmean(se):.4f})")
+        out.append(f"| {symbol} | {t:.4g} | " + " | ".join(cells) + " |")
+    (TABLES / "excitation_logs.md").write_text("\n".join(out) + "\n")
+
+
+def _interval_table(rows: list[dict], other: str, path: Path) -> None:
+    """Wald against the ``other`` (profile or bootstrap) intervals of the same fits: coverage,
+    the intervals that lie below or above the truth, mean width."""
+    from oversight_rl.calibration.likelihood import PARAMETERS, SYMBOLS
+
+    out = [(f"| configuration | likelihood | streams | fits | parameter | truth | Wald coverage "
+            f"(MC se) | interval below / above the truth | {other} coverage (MC se) | below / "
+            f"above | mean width, Wald / {other} |"),
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
+    cells_of = sorted({(r["config"], r["likelihood"], int(r["streams"])) for r in rows},
+                      key=lambda c: (list(CONFIGS).index(c[0]), c[1], c[2]))
+    for config, likelihood, size in cells_of:
+        truth = _true_values(CONFIGS[config])
+        mine = [r for r in rows if (r["config"], r["likelihood"], r["streams"])
+                == (config, likelihood, size)]
+        for name, symbol in zip(PARAMETERS, SYMBOLS):
+            t, cells, widths = truth[name], [], []
+            for prefix in ("", f"_{other}"):
+                low = np.array([r[f"{name}{prefix}_low"] for r in mine])
+                high = np.array([r[f"{name}{prefix}_high"] for r in mine])
+                if np.isnan(low).all():  # fitted without them (--logs 0)
+                    cells += ["", ""]
+                    widths.append(math.nan)
+                    continue
+                below, above = float(np.mean(high < t)), float(np.mean(low > t))
+                cover = float(np.mean((low <= t) & (t <= high)))
+                cells += [f"{cover:.2f} ({_mc(cover, len(mine)):.2f})",
+                          f"{below:.2f} / {above:.2f}"]
+                widths.append(float(np.nanmean(high - low)))
+            out.append(f"| {config} | {likelihood} | {size} | {len(mine)} | {symbol} | {t:.4g} | "
+                       f"{' | '.join(cells)} | {widths[0]:.4f} / {widths[1]:.4f} |")
+    path.write_text("\n".join(out) + "\n")
 
 
 def _bootstrap_table(rows: list[dict]) -> None:
@@ -511,12 +714,15 @@ def main() -> None:
     # threads cost more than they give on 8-parameter problems, most of all on a busy machine
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("stage", choices=["replicate", "misspecified", "bootstrap", "timing",
+    parser.add_argument("stage", choices=["replicate", "profiles", "intervals", "model_logs",
+                                          "multistart", "misspecified", "bootstrap", "timing",
                                           "summarise"])
     parser.add_argument("--kinds", nargs="+", default=["model", *MISSPECIFIED],
                         choices=["model", *MISSPECIFIED], help="bootstrap: the logs")
     parser.add_argument("--jobs", type=int, default=1)
     parser.add_argument("--reps", type=int, default=100)
+    parser.add_argument("--logs", type=int, default=39,
+                        help="intervals: bootstrap logs per fit (0: Wald intervals only)")
     parser.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     parser.add_argument("--likelihoods", nargs="+", default=list(LIKELIHOODS),
                         choices=list(LIKELIHOODS))
@@ -524,7 +730,10 @@ def main() -> None:
                         help="replicate: no profile-likelihood intervals (Wald only)")
     parser.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=list(CONFIGS))
     args = parser.parse_args()
-    {"replicate": replicate, "misspecified": misspecified, "bootstrap": bootstrap,
+    {"replicate": replicate, "profiles": profiles, "intervals": intervals,
+     "model_logs": model_logs, "multistart": multistart,
+     "misspecified": misspecified,
+     "bootstrap": bootstrap,
      "timing": timing,
      "summarise": summarise}[args.stage](args)
 
