@@ -166,15 +166,22 @@ def test_seeds_beyond_the_hashed_32_bits_are_refused_everywhere():
         check_train_config(cfg)
 
 
-def test_a_non_finite_statistic_makes_the_run_invalid(tmp_path):
+def test_a_non_finite_statistic_makes_the_run_invalid(tmp_path, monkeypatch):
     stats = {"n_paths": 4, "invalid_paths": 0,
              "objective": {"mean": float("-inf"), "ci_low": float("nan"), "ci_high": 1.0},
              "conditional_effort": {"mean": float("nan")}}  # undefined, not wrong
     status = run_status({"ai_start": stats}, 0.0)
     assert not status["valid"] and status["non_finite"] == ["ai_start.objective.mean",
                                                             "ai_start.objective.ci_low"]
-    cfg = _compose("evaluate", [*FEW, "env.params.human_cost_scale=1e300",
-                                "policy=constant", "eval.starts=[human_start]"])
+    evaluated = Evaluator.run
+
+    def overflowing(self, policy, starts=None):  # one path's objective overflows
+        records = evaluated(self, policy, starts)
+        records["human_start"]["objective"][0] = float("inf")
+        return records
+
+    monkeypatch.setattr(Evaluator, "run", overflowing)
+    cfg = _compose("evaluate", [*FEW, "policy=constant", "eval.starts=[human_start]"])
     with pytest.raises(InvalidRunError, match="not finite numbers"):
         evaluate(cfg, tmp_path / "run")
     data = json.loads((tmp_path / "run" / "summary.json").read_text())
