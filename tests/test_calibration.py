@@ -120,17 +120,12 @@ def test_a_simulated_log_gives_back_its_parameters_within_their_standard_errors(
     assert all(g["p_value"] > 0.001 for g in fit.goodness.values()), fit.goodness
 
 
-def _process(params: ModelParams) -> Process:
-    return Process(np.array(params.baseline), params.excitation_matrix, fit_kernel(params).weights,
-                   params.filter_rates, params.ai_effort)
-
-
 def test_the_bootstrap_simulator_runs_the_likelihoods_intensity():
     """Ogata thinning on a record with Human, AI and effort pieces: at the true parameters the
     counts match their compensators (E N(T) = E Lambda(T), within 3 standard errors) and the
     rescaled gaps are uniform (KS with known parameters: an exact test)."""
     record = _random_log(5, streams=300)
-    log = _process(PARAMS).simulate_log(record, np.random.default_rng(7))
+    log = Process.of(PARAMS).simulate_log(record, np.random.default_rng(7))
     assert [s.horizon for s in log.streams] == [s.horizon for s in record.streams]
     ll = LogLikelihood(histories(log, PARAMS.filter_rates, PARAMS.ai_effort), MixtureKernel(PARAMS))
     theta = torch.tensor(TRUE, dtype=torch.float64)
@@ -149,7 +144,7 @@ def test_the_discretised_bootstrap_simulator_is_the_simulators_process():
     counts per type and half of the horizon match the project's simulator (two-sample z < 3)."""
     params = ModelParams(excitation_scale=1.5)
     record, _ = simulate_log(params, Schedule(), streams=1500, seed=4)
-    log = _process(params).simulate_log(record, np.random.default_rng(5), microstep=0.01)
+    log = Process.of(params).simulate_log(record, np.random.default_rng(5), microstep=0.01)
     ll = LogLikelihood(histories(log, params.filter_rates, params.ai_effort, 0.01),
                        MixtureKernel(params))
     truth = torch.tensor([getattr(params, n) for n in PARAMETERS[:2]]
@@ -172,7 +167,7 @@ def test_the_discretised_bootstrap_simulator_is_the_simulators_process():
     off_grid = dataclasses.replace(record.streams[0],
                                    starts=record.streams[0].starts + 0.003)
     with pytest.raises(ValueError, match="off the microstep grid"):
-        _process(params).simulate_log(IncidentLog((off_grid,)), np.random.default_rng(0), 0.01)
+        Process.of(params).simulate_log(IncidentLog((off_grid,)), np.random.default_rng(0), 0.01)
 
 
 def test_the_bootstrap_t_interval_covers_where_the_wald_interval_does_not():

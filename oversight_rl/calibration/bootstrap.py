@@ -21,6 +21,8 @@ from typing import TypeVar
 import numpy as np
 
 from oversight_rl.calibration.log import IncidentLog, Stream
+from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.params import ModelParams
 
 T = TypeVar("T")
 
@@ -35,6 +37,12 @@ class Process:
     weights: np.ndarray
     rates: np.ndarray
     ai_effort: float
+
+    @classmethod
+    def of(cls, params: ModelParams) -> Process:
+        """The process of ``params`` (the simulator's mixture fit of its kernel)."""
+        return cls(np.array(params.baseline), params.excitation_matrix,
+                   fit_kernel(params).weights, params.filter_rates, params.ai_effort)
 
     def simulate(self, stream: Stream, rng: np.random.Generator) -> Stream:
         """Incidents on ``stream``'s window under its supervision record (marks unknown)."""
@@ -109,14 +117,12 @@ class Process:
                 found.append((where, when, kind))
         where, when, kind = ((np.concatenate(a) for a in zip(*found)) if found else
                              (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=int)))
-        out = []
-        for i, s in enumerate(streams):
-            mine = where == i
-            order = np.argsort(when[mine], kind="stable")
-            out.append(dataclasses.replace(
-                s, times=when[mine][order], types=kind[mine][order].astype(int),
-                marks=np.full(int(mine.sum()), np.nan)))
-        return IncidentLog(tuple(out))
+        order = np.lexsort((when, where))  # by stream, then time (stable)
+        ends = np.cumsum(np.bincount(where, minlength=len(streams)))
+        times, kinds = np.split(when[order], ends[:-1]), np.split(kind[order], ends[:-1])
+        return IncidentLog(tuple(
+            dataclasses.replace(s, times=t, types=k.astype(int), marks=np.full(len(t), np.nan))
+            for s, t, k in zip(streams, times, kinds)))
 
 
 def simulated_fits(process: Process, log: IncidentLog, fit_of: Callable[[IncidentLog], T],

@@ -148,7 +148,6 @@ def _intervals(task: tuple, logs: int = 39, likelihood: str = "continuous") -> l
     from oversight_rl.calibration.bootstrap import Process
     from oversight_rl.calibration.fit import CalibrationConfig, calibrate
     from oversight_rl.physics import ModelParams
-    from oversight_rl.physics.kernel import fit_kernel
 
     config, size, rep = task
     ci, scale = list(CONFIGS).index(config), CONFIGS[config]
@@ -159,9 +158,7 @@ def _intervals(task: tuple, logs: int = 39, likelihood: str = "continuous") -> l
     else:
         seed = _seed(10, ci, size, rep)
         record, invalid = _simulate(scale, size, seed)
-        process = Process(np.array(p.baseline), p.excitation_matrix, fit_kernel(p).weights,
-                          p.filter_rates, p.ai_effort)
-        log = process.simulate_log(record, np.random.default_rng(seed))
+        log = Process.of(p).simulate_log(record, np.random.default_rng(seed))
     fit = calibrate(log, p, CalibrationConfig(profile=[], bootstrap=logs, bootstrap_seed=seed,
                                               microstep=LIKELIHOODS[likelihood]))
     row = _row(fit, config=config, streams=size, rep=rep, seed=seed, likelihood=likelihood,
@@ -181,17 +178,14 @@ def _model_logs(task: tuple) -> list[dict]:
     from oversight_rl.calibration.bootstrap import Process
     from oversight_rl.calibration.fit import CalibrationConfig, calibrate
     from oversight_rl.physics import ModelParams
-    from oversight_rl.physics.kernel import fit_kernel
 
     config, size, rep = task
     ci, scale = list(CONFIGS).index(config), CONFIGS[config]
     p = ModelParams(excitation_scale=scale)
     seed = _seed(0, ci, size, rep)
     record, invalid = _simulate(scale, size, seed)
-    process = Process(np.array(p.baseline), p.excitation_matrix, fit_kernel(p).weights,
-                      p.filter_rates, p.ai_effort)
     microstep = LIKELIHOODS["microstep"]
-    log = process.simulate_log(record, np.random.default_rng(seed + 7), microstep)
+    log = Process.of(p).simulate_log(record, np.random.default_rng(seed + 7), microstep)
     fit = calibrate(log, p, CalibrationConfig(profile=[], microstep=microstep))
     return [_row(fit, config=config, streams=size, rep=rep, seed=seed, likelihood="microstep",
                  invalid=invalid)]
