@@ -34,9 +34,9 @@ from torch import nn
 from torch.distributions.normal import Normal
 
 import oversight_rl.envs  # noqa: F401 (registers the Gymnasium id)
-from oversight_rl.analysis import Evaluator, PureAIPolicy
 from oversight_rl.envs import EnvSpec
 from oversight_rl.envs.gym import ENV_ID
+from oversight_rl.evaluation import Evaluator, PureAIPolicy
 from oversight_rl.physics.params import ModelParams
 
 SMOKE = {"total_timesteps": 2 * 64 * 32, "num_envs": 64, "minibatch_size": 512,

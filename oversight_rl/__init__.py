@@ -5,7 +5,7 @@ import sys as _sys
 
 if "torch" not in _sys.modules:
     # OpenMP reads this once, when torch loads it: idle workers then sleep instead of spinning,
-    # so that threads > 1 do not stall beside other busy processes (oversight_rl.threads).
+    # so that threads > 1 do not stall beside other busy processes (oversight_rl.physics.threads).
     # A value the user set wins.
     _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 

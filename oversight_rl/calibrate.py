@@ -23,17 +23,17 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
+from oversight_rl.app.store import register_configs
 from oversight_rl.calibration.fit import Calibration, CalibrationConfig, calibrate
 from oversight_rl.calibration.log import read_log
 from oversight_rl.calibration.report import PARAMS_FILE, summary, write_run
-from oversight_rl.checks import structured
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
+from oversight_rl.common.checks import structured
+from oversight_rl.common.files import write_json
 from oversight_rl.envs.factory import EnvConfig
-from oversight_rl.hydra_cli import hydra_errors
-from oversight_rl.run_folder import git_commit, run_metadata, write_json
+from oversight_rl.physics.threads import use_threads
+from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.folder import announce, claim
-from oversight_rl.threads import use_threads
+from oversight_rl.runs.record import git_commit, run_metadata
 
 register_configs()
 log = logging.getLogger(__name__)

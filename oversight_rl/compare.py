@@ -20,8 +20,8 @@ import logging
 from pathlib import Path
 
 from oversight_rl.analysis import report
-from oversight_rl.cli import entry_point
-from oversight_rl.run_folder import read_summary
+from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)

@@ -21,18 +21,17 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
-from oversight_rl.analysis.stats import format_table
-from oversight_rl.analysis.study import configuration_label
-from oversight_rl.checks import structured
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
+from oversight_rl.common.checks import structured
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.envs.resources import check_memory
-from oversight_rl.hydra_cli import hydra_errors
+from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
+from oversight_rl.evaluation.stats import format_table
+from oversight_rl.physics.configurations import configuration_label
+from oversight_rl.physics.threads import use_threads
+from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
-from oversight_rl.threads import use_threads
 
 register_configs()
 log = logging.getLogger(__name__)

@@ -33,7 +33,6 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.map_figures import plot_map, plot_shortfall
 from oversight_rl.analysis.maps import (
     REGIMES,
@@ -45,42 +44,24 @@ from oversight_rl.analysis.maps import (
     rule_rows,
 )
 from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, decision_rows, shortfall
-from oversight_rl.analysis.stats import format_table
-from oversight_rl.analysis.study import configuration_label
-from oversight_rl.checks import structured
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
+from oversight_rl.common.checks import structured
+from oversight_rl.common.files import write_csv, write_json
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
-from oversight_rl.hydra_cli import hydra_errors
+from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
+from oversight_rl.evaluation.stats import format_table
+from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN, STARTS
 from oversight_rl.physics.simulator import Simulator
-from oversight_rl.run_folder import write_csv, write_json
+from oversight_rl.physics.threads import use_threads
+from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
-from oversight_rl.threads import use_threads
 
 register_configs()
 log = logging.getLogger(__name__)
 FIGURES = ((AI, "switch_rate"), (HUMAN, "switch_rate"), (HUMAN, "action"), (HUMAN, "effort"))
-
-
-def load_oracle(run_dir: str, params: ModelParams):
-    """The oracle's greedy policy from a solve folder, refused unless it was solved for
-    ``params`` (a map beside it would compare two models)."""
-    from oversight_rl.dgm.checkpoint import load_solved  # the DGM stack only if needed
-    from oversight_rl.dgm.greedy import GreedyHJBPolicy
-
-    hjb, values, spec, _ = load_solved(run_dir)
-    if spec.benchmark != "oracle":
-        raise ValueError(f"oracle={run_dir} holds the {spec.benchmark} benchmark; allowed: a "
-                         "solve folder of benchmark=oracle")
-    if hjb.params != params:
-        mine, theirs = params.to_dict(), hjb.params.to_dict()
-        differ = [f"{k}={mine[k]} (oracle: {theirs[k]})" for k in mine if mine[k] != theirs[k]]
-        raise ValueError(f"oracle={run_dir} was solved for other parameters: env.params."
-                         f"{', '.join(differ)}; allowed: the oracle of the same env.params")
-    return GreedyHJBPolicy(hjb, values)
 
 
 def write_maps(run_dir: Path, maps: list[DelegationMap], params: ModelParams) -> list[Path]:
@@ -140,7 +121,11 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         policy = load_policy(cfg.checkpoint)
     else:
         policy = instantiate(cfg.policy)
-    oracle = load_oracle(cfg.oracle, spec.params) if cfg.get("oracle") else None
+    oracle = None
+    if cfg.get("oracle"):
+        from oversight_rl.dgm.checkpoint import load_oracle  # the DGM stack only if needed
+
+        oracle = load_oracle(cfg.oracle, spec.params)
     announce(run_dir, f"maps {policy!r}")
     began = time.perf_counter()
     found = [delegation_map(policy, spec, grid)]

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from oversight_rl.analysis.study import load_study
 from oversight_rl.analysis.study_report import write_study
-from oversight_rl.cli import entry_point
+from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)

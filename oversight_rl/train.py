@@ -7,8 +7,8 @@
     python -m oversight_rl.train resume=outputs/train/hawkes_ppo/<date>   # continue a run
 
 The run folder is Hydra's output directory (or the resumed run's folder); what it receives is
-listed in :mod:`oversight_rl.runs.train`. Ctrl-C (exit code 130) and SIGTERM (143) stop at the
-end of the round with one line saying where and how to resume; see :mod:`oversight_rl.cli` for
+listed in :mod:`oversight_rl.training.run`. Ctrl-C (exit code 130) and SIGTERM (143) stop at the
+end of the round with one line saying where and how to resume; see :mod:`oversight_rl.runs.cli` for
 errors.
 """
 
@@ -20,10 +20,9 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
-from oversight_rl.hydra_cli import hydra_errors
-from oversight_rl.runs.train import train
+from oversight_rl.app.store import register_configs
+from oversight_rl.runs.cli import entry_point, hydra_errors
+from oversight_rl.training.run import train
 
 register_configs()
 

@@ -16,14 +16,10 @@ from hydra import compose, initialize_config_module
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
-from oversight_rl.run_folder import InvalidRunError
-from oversight_rl.training.loop import (
-    eta_seconds,
-    final_eval_seconds,
-    remaining_dev_evals,
-)
+from oversight_rl.app.store import register_configs
+from oversight_rl.evaluation.summary import InvalidRunError
+from oversight_rl.runs.cli import entry_point
+from oversight_rl.training.eta import eta_seconds, final_eval_seconds, remaining_dev_evals
 
 register_configs()
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
@@ -150,7 +146,7 @@ def test_ctrl_c_during_training_prints_one_line_and_records_the_interruption(tmp
 
 # ------------------------------------------------------------------------- resume (item 9)
 def test_resume_writes_into_its_run_folder_and_leaves_no_new_folder(tmp_path):
-    from oversight_rl.runs.train import train
+    from oversight_rl.training.run import train
 
     run = tmp_path / "run"
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
@@ -175,7 +171,7 @@ def test_resume_writes_into_its_run_folder_and_leaves_no_new_folder(tmp_path):
 
 
 def test_resume_warns_only_about_overrides_that_differ():
-    from oversight_rl.runs.resume import resume_conflicts
+    from oversight_rl.training.resume import resume_conflicts
 
     with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
         saved = OmegaConf.to_container(
@@ -193,7 +189,7 @@ def test_resume_warns_only_about_overrides_that_differ():
 def test_tensorboard_logger_or_a_clear_install_message(tmp_path, monkeypatch):
     import importlib.util
 
-    from oversight_rl.checks import structured
+    from oversight_rl.common.checks import structured
     from oversight_rl.training.loggers import LoggerConfig, MetricLogger
 
     real = importlib.util.find_spec

@@ -8,14 +8,14 @@ import warnings
 import pytest
 import torch
 
-from oversight_rl.analysis.baselines import PureAIPolicy
-from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.evaluation.baselines import PureAIPolicy
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics import compiled
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.simulator import Simulator
-from oversight_rl.threads import use_threads
+from oversight_rl.physics.threads import use_threads
 
 pytest.importorskip("numba")
 

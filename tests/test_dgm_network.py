@@ -10,12 +10,12 @@ import pytest
 import torch
 from helpers import Z_TEST, assert_mean_close
 
+from oversight_rl.common.schedule import cosine_factor
 from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
 from oversight_rl.dgm.hjb import PureHumanHJB
 from oversight_rl.dgm.network import DGMNet, DGMValue
 from oversight_rl.dgm.train import TrainConfig, train
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.schedule import cosine_factor
 
 F64 = torch.float64
 

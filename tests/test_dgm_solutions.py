@@ -8,14 +8,14 @@ import dataclasses
 import pytest
 import torch
 
-from oversight_rl.analysis.baselines import ConstantPolicy, PureAIPolicy
-from oversight_rl.analysis.evaluator import Evaluator, paired_contrast
 from oversight_rl.dgm.checkpoint import NetworkSpec, build_hjb, build_values
 from oversight_rl.dgm.collocation import CollocationConfig, CollocationSampler
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import PureHumanHJB, StatePoints
 from oversight_rl.dgm.train import TrainConfig, train
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.baselines import ConstantPolicy, PureAIPolicy
+from oversight_rl.evaluation.evaluator import Evaluator, paired_contrast
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import solve_hjb
 from oversight_rl.physics.regimes import AI, HUMAN

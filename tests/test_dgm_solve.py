@@ -13,7 +13,7 @@ from hydra import compose, initialize_config_module
 from oversight_rl.dgm.checkpoint import load_policy, load_solved
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.evaluate import evaluate
-from oversight_rl.run_folder import read_summary
+from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.solve import solve
 
 SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "conditional_effort",

@@ -11,11 +11,11 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
-from oversight_rl.analysis.baselines import ConstantPolicy, PureAIPolicy
-from oversight_rl.analysis.evaluator import Evaluator, paired_contrast
 from oversight_rl.compare import main as compare
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation.baselines import ConstantPolicy, PureAIPolicy
+from oversight_rl.evaluation.evaluator import Evaluator, paired_contrast
 from oversight_rl.physics.params import ModelParams
 
 SCHEMA = {"objective", "terminal_quality", "volatility", "human_time_pct", "conditional_effort",

@@ -28,11 +28,11 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
-import oversight_rl.analysis.evaluator as evaluator_module
-from oversight_rl.analysis.baselines import ConstantPolicy, PureAIPolicy
-from oversight_rl.analysis.evaluator import Evaluator
+import oversight_rl.evaluation.evaluator as evaluator_module
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation.baselines import ConstantPolicy, PureAIPolicy
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics.noise import CommonNoise
 from oversight_rl.physics.regimes import STARTS
 

@@ -21,20 +21,20 @@ from tensordict import TensorDict
 
 import oversight_rl.envs  # noqa: F401 - registers the Gymnasium ids
 from oversight_rl import study
-from oversight_rl.analysis.baselines import ConstantPolicy
-from oversight_rl.analysis.evaluator import EvalConfig, Evaluator
 from oversight_rl.analysis.study import _swept_configurations
-from oversight_rl.checks import SEED_MAX, check_range, structured
+from oversight_rl.app.store import register_configs
+from oversight_rl.bench import train as bench_train
+from oversight_rl.common.checks import SEED_MAX, check_range, structured
 from oversight_rl.compare import collect
-from oversight_rl.config import register_configs
 from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, make_env
 from oversight_rl.envs.resources import check_memory
 from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation.baselines import ConstantPolicy
+from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
+from oversight_rl.evaluation.summary import InvalidRunError, run_status, write_summary
 from oversight_rl.physics.noise import CommonNoise
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.run_folder import InvalidRunError, run_status, write_summary
-from oversight_rl.training import timing
 from oversight_rl.training.config import check_train_config
 
 register_configs()
@@ -220,7 +220,7 @@ def test_model_params_are_frozen_and_checked_like_the_command_line():
 def test_bench_train_refuses_rounds_below_one():
     for rounds in ("0", "-1"):
         with pytest.raises(ValueError, match=f"--rounds={rounds} is out of range"):
-            timing.main(["--rounds", rounds, "experiment=smoke"])
+            bench_train.main(["--rounds", rounds, "experiment=smoke"])
 
 
 def test_study_refuses_one_runs_folder(tmp_path, capsys):

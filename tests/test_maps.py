@@ -17,8 +17,6 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
-from oversight_rl.analysis.baselines import ConstantPolicy
-from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.analysis.map_figures import plot_thresholds
 from oversight_rl.analysis.maps import (
     NONE,
@@ -29,14 +27,17 @@ from oversight_rl.analysis.maps import (
     map_states,
 )
 from oversight_rl.analysis.shortfall import LoadRecorder
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
+from oversight_rl.dgm.checkpoint import load_oracle
 from oversight_rl.envs.factory import EnvSpec
-from oversight_rl.maps import load_oracle, maps
+from oversight_rl.evaluation.baselines import ConstantPolicy
+from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.maps import maps
 from oversight_rl.physics.kernel import fit_kernel
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI
 from oversight_rl.physics.simulator import Simulator
-from oversight_rl.runs.train import train
+from oversight_rl.training.run import train
 
 register_configs()
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,9 +17,9 @@ from hydra import compose, initialize_config_module
 
 from oversight_rl import conf
 from oversight_rl.algorithms import CTDDPG, LEARNERS
-from oversight_rl.analysis.evaluator import Evaluator
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.envs.factory import EnvSpec
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.train import train
 from oversight_rl.training.checkpoint import load_checkpoint, load_policy

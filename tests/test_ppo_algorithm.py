@@ -11,9 +11,9 @@ from tensordict import TensorDict
 
 from oversight_rl.algorithms import make_learner
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
+from oversight_rl.common.schedule import cosine_factor
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.models.actor_critic import ModelConfig
-from oversight_rl.schedule import cosine_factor
 from oversight_rl.training.collector import RolloutCollector
 
 HIGH = (1.0, 1.0, 4.0)

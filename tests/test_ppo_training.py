@@ -12,12 +12,12 @@ import torch
 from hydra import compose, initialize_config_module
 from hydra.errors import MissingConfigException
 
-from oversight_rl.analysis.evaluator import Evaluator
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.run_folder import read_summary
 from oversight_rl.train import train
 from oversight_rl.training.checkpoint import load_checkpoint, load_policy
 from oversight_rl.training.config import check_train_config

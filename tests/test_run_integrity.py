@@ -12,13 +12,13 @@ import pytest
 import torch
 from hydra import compose, initialize_config_module
 
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
+from oversight_rl.common.sealed import CheckpointError, load_sealed, save_sealed
 from oversight_rl.evaluate import evaluate
+from oversight_rl.evaluation.summary import InvalidRunError, read_summary
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.run_folder import InvalidRunError, read_summary
-from oversight_rl.sealed import CheckpointError, load_sealed, save_sealed
+from oversight_rl.physics.threads import usable_cores
 from oversight_rl.solve import solve
-from oversight_rl.threads import usable_cores
 from oversight_rl.train import train
 
 register_configs()

@@ -27,13 +27,13 @@ from omegaconf import open_dict
 from tqdm import tqdm
 
 from oversight_rl import compare, study
-from oversight_rl.cli import entry_point
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.evaluate import evaluate
+from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import announce, unique_folder
 from oversight_rl.runs.stop import exit_code, signal_of, terminate_like_interrupt
-from oversight_rl.runs.train import train
 from oversight_rl.training.checkpoint import load_checkpoint
+from oversight_rl.training.run import train
 
 register_configs()
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}

@@ -14,9 +14,9 @@ pytest.importorskip("stable_baselines3")
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.vec_env import VecCheckNan, VecMonitor, VecNormalize
 
-from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.envs.sb3 import SB3Policy, TurbulentOversightSB3VecEnv
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI, HUMAN

@@ -7,7 +7,7 @@ import warnings
 import pytest
 import torch
 
-from oversight_rl.analysis.stats import (
+from oversight_rl.evaluation.stats import (
     REWARD_COMPONENTS,
     Z90,
     BurstTracker,

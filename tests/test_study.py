@@ -18,9 +18,10 @@ import torch
 from hydra import compose, initialize_config_module
 from omegaconf import OmegaConf
 
-from oversight_rl.analysis.study import CONFIGURATIONS, load_study
+from oversight_rl.analysis.study import load_study
 from oversight_rl.analysis.study_report import write_study
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
+from oversight_rl.physics.configurations import CONFIGURATIONS
 from oversight_rl.physics.params import REWARD_COMPONENTS
 from oversight_rl.training.config import check_train_config
 

@@ -7,7 +7,12 @@ import sys
 import pytest
 import torch
 
-from oversight_rl.threads import resolve_threads, threads_argument, usable_cores, use_threads
+from oversight_rl.physics.threads import (
+    resolve_threads,
+    threads_argument,
+    usable_cores,
+    use_threads,
+)
 
 
 def test_auto_is_every_usable_core_and_integers_pass_through():

@@ -17,10 +17,10 @@ from hydra import compose, initialize_config_module
 
 from oversight_rl.algorithms import Learner
 from oversight_rl.algorithms.base import AlgoConfig
-from oversight_rl.analysis.baselines import ConstantPolicy
-from oversight_rl.analysis.evaluator import Evaluator
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.baselines import ConstantPolicy
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.training.build import build
 from oversight_rl.training.checkpoint import load_checkpoint

@@ -9,8 +9,8 @@ from tensordict import TensorDict
 from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs, step_mdp
 
+from oversight_rl.common.masks import rows_with_any
 from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation, filter_update
-from oversight_rl.masks import rows_with_any
 from oversight_rl.physics.params import ModelParams
 
 RATES = torch.tensor(ModelParams().filter_rates)

@@ -46,7 +46,7 @@ from torchrl.objectives.value import ValueEstimatorBase
 
 from oversight_rl.algorithms import LEARNERS
 from oversight_rl.algorithms.segments import MASK
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.physics.params import REWARD_COMPONENTS
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config

@@ -9,7 +9,7 @@ from oversight_rl.algorithms.ct_ddpg import CTDDPG, CTDDPGConfig
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
 from oversight_rl.algorithms.sac import SAC, SACConfig
-from oversight_rl.checks import structured
+from oversight_rl.common.checks import structured
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.physics.params import ModelParams
 

@@ -21,7 +21,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.models.actor_critic import DeterministicPolicy, ModelConfig
 
 TRAIN_REWARD = "train_reward"  # ("next", TRAIN_REWARD) = reward / reward_scale, what losses read
@@ -43,7 +43,7 @@ class AlgoConfig:
     per update round (PPO's rollout length; 1 for the off-policy learners) and
     ``minibatch_size`` the transitions per gradient step. Every learner has an actor and a
     critic learning rate, both multiplied by the factor ``c(n)`` of
-    :func:`~oversight_rl.schedule.cosine_factor` at ``n`` transitions: 1 up to
+    :func:`~oversight_rl.common.schedule.cosine_factor` at ``n`` transitions: 1 up to
     ``lr_decay_start``, a cosine down to ``lr_final_factor`` at ``lr_decay_end``, then constant.
     """
 

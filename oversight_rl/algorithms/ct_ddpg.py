@@ -28,7 +28,7 @@ from oversight_rl.algorithms.ct_ddpg_loss import CTDDPGLoss
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
 from oversight_rl.algorithms.off_policy import OffPolicyLearner, scheduled_adam
 from oversight_rl.algorithms.segments import SegmentReplay
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.continuous_time import (
     make_rate_network,

@@ -24,7 +24,7 @@ from torchrl.objectives import DDPGLoss
 
 from oversight_rl.algorithms.base import TRAIN_REWARD
 from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.off_policy import Q_VALUE, make_deterministic_actor, make_q_critic
 

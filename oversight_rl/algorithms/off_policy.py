@@ -34,10 +34,10 @@ from torchrl.objectives import LossModule, SoftUpdate, ValueEstimators
 
 from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, Learner, scale_rewards
 from oversight_rl.algorithms.value_check import EpisodeValueCheck
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
+from oversight_rl.common.schedule import set_learning_rates
 from oversight_rl.models.actor_critic import DeterministicPolicy, ModelConfig
 from oversight_rl.models.off_policy import CONTROL, ExplorationPolicy, deployment_module
-from oversight_rl.schedule import set_learning_rates
 
 REPLAY_KEYS = (
     "observation",

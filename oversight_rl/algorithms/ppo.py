@@ -12,7 +12,7 @@ Per rollout ``[envs, decisions]``:
    (clip 0.2, entropy 0.003 on the closed-form latent Gaussian entropy, value loss
    ``0.5 (V - R)^2``), with separate Adam optimisers and gradient-norm caps for actor and critic,
    learning rates multiplied by ``c(n)``
-   (:func:`~oversight_rl.schedule.cosine_factor`).
+   (:func:`~oversight_rl.common.schedule.cosine_factor`).
 
 ``filters=False`` is the unfiltered PPO: the same learner on an environment whose filter bank is
 disabled (the 40 filter inputs stay zero).
@@ -29,14 +29,14 @@ from tensordict import TensorDictBase
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from oversight_rl.algorithms.base import TRAIN_REWARD, AlgoConfig, Learner, scale_rewards
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
+from oversight_rl.common.schedule import set_learning_rates
 from oversight_rl.models.actor_critic import (
     DeterministicPolicy,
     ModelConfig,
     make_actor,
     make_critic,
 )
-from oversight_rl.schedule import set_learning_rates
 
 LOSS_KEYS = ("observation", "regime", "latent", "latent_log_prob", "advantage", "value_target")
 LOSS_METRICS = (

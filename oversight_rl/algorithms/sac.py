@@ -27,7 +27,7 @@ from torchrl.objectives import SACLoss
 
 from oversight_rl.algorithms.base import TRAIN_REWARD
 from oversight_rl.algorithms.off_policy import OffPolicyConfig, OffPolicyLearner, scheduled_adam
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.off_policy import CONTROL, Q_VALUE, make_q_critic, make_tanh_actor
 

@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 
 MASK = "segment_mask"
 DRAWN = "drawn_length"

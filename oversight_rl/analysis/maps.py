@@ -19,7 +19,7 @@ incident before. Each history becomes
 * the incident counts ``N^S = N^A = k`` (the history's own incidents).
 
 A policy is any callable that writes ``"action"`` into a tensordict of observations (the
-:class:`~oversight_rl.analysis.Evaluator`'s contract); :func:`delegation_map` evaluates it on
+:class:`~oversight_rl.evaluation.Evaluator`'s contract); :func:`delegation_map` evaluates it on
 every ``(t, regime, k, X)`` of a :class:`MapConfig`. The take-back rule (:meth:`DelegationMap.rule`)
 calls a switch *likely* when ``1 - exp(-nu h) > 1/2`` for the horizon ``h = switch_horizon``,
 i.e. ``nu > ln 2 / h``: under the AI, the smallest ``k`` at which the policy takes back
@@ -38,10 +38,10 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from oversight_rl.analysis.evaluator import Policy
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.envs.transforms import PolicyObservation, filter_update
+from oversight_rl.evaluation.evaluator import Policy
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
 from oversight_rl.physics.simulator import Simulator
@@ -262,7 +262,7 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
             True).
 
     Examples:
-        >>> from oversight_rl.analysis.baselines import ConstantPolicy
+        >>> from oversight_rl.evaluation.baselines import ConstantPolicy
         >>> grid = MapConfig(qualities=[0.0, 1.0], loads=2, times=[4.0])
         >>> m = delegation_map(ConstantPolicy(0.3, 0.4, 1.0), EnvSpec(), grid)
         >>> tuple(m.controls.shape), m.rule()["take_back"].tolist()

@@ -12,7 +12,7 @@
   dashed lines at the switches: X, net running reward and terminal reward, the two intensities,
   QV, regime, switching intensity, action (human or AI) and effort.
 
-A summary is the per-start output of :meth:`oversight_rl.analysis.evaluator.Evaluator.summarise`
+A summary is the per-start output of :meth:`oversight_rl.evaluation.evaluator.Evaluator.summarise`
 (``{start: stats}``); the functions take ``{method label: summary}``. Figures use matplotlib's
 Agg backend (no display needed).
 """
@@ -29,9 +29,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from oversight_rl.analysis.evaluator import Policy
-from oversight_rl.analysis.stats import format_cell, format_table
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.evaluator import Policy
+from oversight_rl.evaluation.stats import format_cell, format_table
 from oversight_rl.physics.regimes import STARTS
 
 START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}

@@ -1,6 +1,6 @@
 """Where a policy loses value against a reference (the oracle), on the evaluation paths.
 
-:class:`LoadRecorder` wraps a policy for the :class:`~oversight_rl.analysis.Evaluator`: at every
+:class:`LoadRecorder` wraps a policy for the :class:`~oversight_rl.evaluation.Evaluator`: at every
 decision of the policy's own paths it also asks the reference what it would do in the same
 state, and records the incident load there, in the units of the delegation maps (the canonical
 ``k`` whose AI-mode intensity ``L = lambda^S + lambda^A`` is nearest the path's, from the
@@ -23,10 +23,10 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
-from oversight_rl.analysis.evaluator import Evaluator, Policy
 from oversight_rl.analysis.maps import LoadStates
-from oversight_rl.analysis.stats import mean_interval
 from oversight_rl.envs.transforms import filter_columns
+from oversight_rl.evaluation.evaluator import Evaluator, Policy
+from oversight_rl.evaluation.stats import mean_interval
 from oversight_rl.physics.simulator import Simulator
 
 NEVER = -1  # the disagreement load of a path on which the two never disagree

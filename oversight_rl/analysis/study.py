@@ -6,7 +6,7 @@ configuration from its composed config (the three multipliers ``env.params.excit
 ``human_cost_scale`` and ``switch_fee_scale``, mapped to the 11 labels of
 :data:`CONFIGURATIONS`; the ``sensitivity=`` choice of ``.hydra/overrides.yaml`` is checked
 against them) and its training seed, and reads its ``summary.json`` with
-:func:`oversight_rl.run_folder.read_summary`; it computes the paired contrasts and the
+:func:`oversight_rl.evaluation.summary.read_summary`; it computes the paired contrasts and the
 between-seed statistics. :func:`oversight_rl.analysis.study_report.write_study` writes
 
 * ``table.md`` / ``table.csv``: table 2, for each configuration and start Human time (%),
@@ -14,7 +14,7 @@ between-seed statistics. :func:`oversight_rl.analysis.study_report.write_study` 
   intervals, then the paired contrast of each configuration against the baseline;
 * ``contrasts.csv``: those contrasts: per-path differences on common noise (same evaluation seed
   and path ids) from each job's ``final_records.pt``, paths invalid in either run excluded,
-  :func:`oversight_rl.analysis.stats.paired_difference`;
+  :func:`oversight_rl.evaluation.stats.paired_difference`;
 * ``seeds.md`` / ``seeds.csv`` when a configuration ran with several training seeds: beside each
   run's evaluation interval, the between-seed mean, standard deviation and 90% t-interval of
   the objective and of Human time for each start;
@@ -38,30 +38,18 @@ from pathlib import Path
 import torch
 from omegaconf import OmegaConf
 
-from oversight_rl.analysis.stats import paired_difference
+from oversight_rl.evaluation.stats import paired_difference
+from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.physics.configurations import (
+    BASELINE,
+    CONFIGURATIONS,
+    MULTIPLIERS,
+    SYMBOLS,
+    configuration_label,
+    label_of,
+)
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
-from oversight_rl.run_folder import read_summary
-
-MULTIPLIERS = ("excitation_scale", "human_cost_scale", "switch_fee_scale")
-SYMBOLS = ("s_A", "s_c", "s_K")
-
-# the 11 configurations of docs/model.md section 3: (excitation_scale, human_cost_scale, switch_fee_scale),
-# in the order of table 2; the option names of the conf/sensitivity group
-CONFIGURATIONS: dict[str, tuple[float, float, float]] = {
-    "baseline": (1.0, 1.0, 1.0),
-    "excitation_0.5": (0.5, 1.0, 1.0),
-    "excitation_1.5": (1.5, 1.0, 1.0),
-    "human_cost_0.75": (1.0, 0.75, 1.0),
-    "human_cost_1.25": (1.0, 1.25, 1.0),
-    "switch_fee_0.5": (1.0, 1.0, 0.5),
-    "switch_fee_2": (1.0, 1.0, 2.0),
-    "excitation_0.5_human_cost_0.75": (0.5, 0.75, 1.0),
-    "excitation_0.5_human_cost_1.25": (0.5, 1.25, 1.0),
-    "excitation_1.5_human_cost_0.75": (1.5, 0.75, 1.0),
-    "excitation_1.5_human_cost_1.25": (1.5, 1.25, 1.0),
-}
-BASELINE = "baseline"
 
 START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}
 
@@ -94,26 +82,6 @@ _IGNORED = re.compile(
     + "|".join(MULTIPLIERS)
     + r"))$"
 )
-
-
-def configuration_label(params) -> str:
-    """The sensitivity configuration of model parameters (``label_of`` their multipliers)."""
-    return label_of(tuple(getattr(params, name) for name in MULTIPLIERS))
-
-
-def label_of(multipliers: Sequence[float]) -> str:
-    """The configuration label of ``(excitation, human cost, switch fee)`` multipliers.
-
-    Examples:
-        >>> label_of((1.5, 0.75, 1.0))
-        'excitation_1.5_human_cost_0.75'
-        >>> label_of((2.0, 1.0, 1.0))
-        'custom (s_A=2, s_c=1, s_K=1)'
-    """
-    for name, values in CONFIGURATIONS.items():
-        if all(math.isclose(a, b, rel_tol=0, abs_tol=1e-12) for a, b in zip(multipliers, values)):
-            return name
-    return "custom (" + ", ".join(f"{s}={m:g}" for s, m in zip(SYMBOLS, multipliers)) + ")"
 
 
 @dataclass

@@ -13,7 +13,6 @@ import csv
 import math
 from pathlib import Path
 
-from oversight_rl.analysis.stats import format_cell
 from oversight_rl.analysis.study import (
     CONTRASTS,
     MEASURES,
@@ -23,6 +22,7 @@ from oversight_rl.analysis.study import (
     contrasts,
     seed_rows,
 )
+from oversight_rl.evaluation.stats import format_cell
 from oversight_rl.physics.regimes import STARTS
 
 

@@ -31,7 +31,7 @@ from oversight_rl.calibration.likelihood import (
 )
 from oversight_rl.calibration.log import IncidentLog
 from oversight_rl.calibration.profile import profile_interval
-from oversight_rl.checks import SEED_MAX, check_range
+from oversight_rl.common.checks import SEED_MAX, check_range
 from oversight_rl.physics.kernel import fit_shape
 from oversight_rl.physics.params import ModelParams
 

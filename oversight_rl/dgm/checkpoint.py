@@ -7,15 +7,15 @@ from pathlib import Path
 
 import torch
 
+from oversight_rl.common.sealed import load_sealed, save_sealed
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.dgm.hjb import BenchmarkHJB, OracleHJB, PureHumanHJB
 from oversight_rl.dgm.network import DGMValue
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
-from oversight_rl.sealed import load_sealed, save_sealed
 
 CHECKPOINT_NAME = "network.pt"
-CHECKPOINT_VERSION = 2  # 2: sealed with a digest (oversight_rl.sealed)
+CHECKPOINT_VERSION = 2  # 2: sealed with a digest (oversight_rl.common.sealed)
 KIND = "solved DGM network"
 
 
@@ -86,3 +86,18 @@ def load_policy(run_dir: str | Path, quadrature: int = 3) -> GreedyHJBPolicy:
     """
     hjb, values, _, _ = load_solved(run_dir)
     return GreedyHJBPolicy(hjb, values, quadrature)
+
+
+def load_oracle(run_dir: str, params: ModelParams):
+    """The oracle's greedy policy from a solve folder, refused unless it was solved for
+    ``params`` (a map beside it would compare two models)."""
+    hjb, values, spec, _ = load_solved(run_dir)
+    if spec.benchmark != "oracle":
+        raise ValueError(f"oracle={run_dir} holds the {spec.benchmark} benchmark; allowed: a "
+                         "solve folder of benchmark=oracle")
+    if hjb.params != params:
+        mine, theirs = params.to_dict(), hjb.params.to_dict()
+        differ = [f"{k}={mine[k]} (oracle: {theirs[k]})" for k in mine if mine[k] != theirs[k]]
+        raise ValueError(f"oracle={run_dir} was solved for other parameters: env.params."
+                         f"{', '.join(differ)}; allowed: the oracle of the same env.params")
+    return GreedyHJBPolicy(hjb, values)

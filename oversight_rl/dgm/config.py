@@ -9,11 +9,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from oversight_rl.checks import check_range, check_seed
+from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.dgm.collocation import CollocationConfig
 from oversight_rl.dgm.train import TrainConfig
 from oversight_rl.envs.factory import torch_dtype
-from oversight_rl.threads import resolve_threads
+from oversight_rl.physics.threads import resolve_threads
 
 BENCHMARKS = ("pure_human", "oracle")
 LABELS = {"pure_human": "Pure Human", "oracle": "Oracle"}  # names in tables and figures
@@ -62,7 +62,7 @@ class SolveConfig(TrainConfig):
     audit_seed: int = 99
     audit_quadrature: int = 5
     dtype: str = "float32"
-    threads: Any = 1  # an integer, "auto" or None (oversight_rl.threads)
+    threads: Any = 1  # an integer, "auto" or None (oversight_rl.physics.threads)
     kernel_threads: Any = None
 
     def __post_init__(self) -> None:

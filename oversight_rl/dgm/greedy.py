@@ -37,7 +37,7 @@ class GreedyHJBPolicy:
         name: label used in progress bars and tables.
 
     Examples:
-        >>> from oversight_rl.analysis.evaluator import Evaluator  # doctest: +SKIP
+        >>> from oversight_rl.evaluation.evaluator import Evaluator  # doctest: +SKIP
         >>> policy = GreedyHJBPolicy(hjb, networks)  # doctest: +SKIP
         >>> records = Evaluator(EnvSpec(params), paths=4096).run(policy)  # doctest: +SKIP
     """

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 import torch
 from tqdm.auto import tqdm
 
-from oversight_rl.checks import check_range, check_seed
+from oversight_rl.common.checks import check_range, check_seed
+from oversight_rl.common.schedule import cosine_factor
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.hjb import REGIME_NAMES, BenchmarkHJB, StatePoints
-from oversight_rl.schedule import cosine_factor
 
 DevCallback = Callable[[], dict[str, float]]  # -> {start: mean objective on the dev paths}
 

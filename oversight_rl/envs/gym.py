@@ -32,7 +32,7 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from oversight_rl.checks import check_seed
+from oversight_rl.common.checks import check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env, torch_dtype
 from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender

@@ -47,7 +47,7 @@ except ImportError as err:  # the optional extra
         "oversight_rl.envs.sb3 needs Stable-Baselines3: pip install -e '.[sb3]'"
     ) from err
 
-from oversight_rl.checks import check_seed
+from oversight_rl.common.checks import check_seed
 from oversight_rl.envs.gym import Regimes, TurbulentOversightVectorEnv
 from oversight_rl.envs.turbulent_oversight import ACTION_FIELDS
 from oversight_rl.physics.params import ModelParams
@@ -220,7 +220,7 @@ class TurbulentOversightSB3VecEnv(VecEnv):
 
 class SB3Policy:
     """A trained SB3 model as a policy of the project's
-    :class:`~oversight_rl.analysis.evaluator.Evaluator` (its deterministic action, mapped to the
+    :class:`~oversight_rl.evaluation.evaluator.Evaluator` (its deterministic action, mapped to the
     physical controls; observations normalised as the ``VecNormalize`` wrapper of ``env``, if
     any, does).
 

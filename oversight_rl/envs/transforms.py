@@ -17,7 +17,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 from torchrl.envs.transforms.utils import _get_reset
 
-from oversight_rl.masks import rows_with_any
+from oversight_rl.common.masks import rows_with_any
 from oversight_rl.physics.params import ModelParams
 
 _LOCKSTEP_ROWS = 32  # rows of the shared decay block (a multiple of every SIMD loop's width)

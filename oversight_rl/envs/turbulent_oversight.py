@@ -12,7 +12,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from oversight_rl.checks import check_range, check_seed
+from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.envs.resources import check_device, check_memory
 from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender

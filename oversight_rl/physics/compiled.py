@@ -39,7 +39,7 @@ import os
 import numpy as np
 import torch
 
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.physics.params import REWARD_COMPONENTS
 from oversight_rl.physics.regimes import HUMAN
 
@@ -371,7 +371,7 @@ class CompiledInterval:
         ))
 
     def __call__(self, state, a: torch.Tensor, e: torch.Tensor, nu: torch.Tensor):
-        from oversight_rl.physics.simulator import IntervalSteps
+        from oversight_rl.physics.intervals import IntervalSteps
 
         sim = self.sim
         J, n, dtype = sim.steps_per_decision, a.shape[0], sim.dtype

@@ -24,7 +24,7 @@ import math
 
 import torch
 
-from oversight_rl.checks import SEED_MAX
+from oversight_rl.common.checks import SEED_MAX
 
 MICROSTEP_DRAWS = 6
 CANDIDATE_DRAWS = 3

@@ -7,14 +7,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from oversight_rl.run_folder import (
-    fail_if_invalid,
-    git_commit,
-    run_metadata,
-    status_line,
-    write_json,
-    write_summary,
-)
+from oversight_rl.common.files import write_json
+from oversight_rl.evaluation.summary import fail_if_invalid, status_line, write_summary
+from oversight_rl.runs.record import git_commit, run_metadata
 
 log = logging.getLogger(__name__)
 

@@ -20,7 +20,6 @@ from pathlib import Path
 
 from hydra.experimental.callback import Callback
 
-from oversight_rl.hydra_cli import Refused
 from oversight_rl.runs.job import current
 
 AUTO = "auto"  # resume=auto: continue, skip or start the run in the job's own folder
@@ -28,6 +27,12 @@ RUN_MARKS = ("run_info.json", "summary.json", "checkpoints", ".hydra")  # what s
 REFUSED = "refused-"
 log = logging.getLogger(__name__)
 _announced: list[Path] = []
+
+
+class Refused(BaseException):
+    """A refusal from inside Hydra's machinery before any job starts: a callback, whose
+    ``Exception`` Hydra turns into a warning and goes on. :func:`hydra_errors` prints its
+    message as the one error line (exit 2)."""
 
 
 def holds_run(folder: Path | str) -> str | None:
@@ -94,7 +99,7 @@ class SweepFolderCheck(Callback):
     folder that holds another multirun or run, whose ``multirun.yaml`` it would replace, unless
     it continues that multirun's jobs (``resume=auto``). The default ``<date>`` folder is made
     unique (:func:`unique_folder`); this refuses one given as ``hydra.sweep.dir``
-    (:class:`~oversight_rl.hydra_cli.Refused`: Hydra turns a callback's errors into warnings)."""
+    (:class:`Refused`: Hydra turns a callback's errors into warnings)."""
 
     def on_multirun_start(self, config, **kwargs) -> None:
         if config.get("resume") == AUTO:
@@ -231,7 +236,8 @@ def record_end(status: str, error: BaseException | None = None) -> None:
     """Record in the announced run's ``run_info.json`` how it ended after its start (``failed``,
     with the error, ``interrupted`` or ``terminated``); nothing before the start, whose
     leftovers go instead."""
-    from oversight_rl.run_folder import run_metadata, write_json
+    from oversight_rl.common.files import write_json
+    from oversight_rl.runs.record import run_metadata
 
     run_dir = announced()
     if run_dir is None or not run_dir.is_dir():

@@ -9,8 +9,8 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from oversight_rl.algorithms import make_learner
-from oversight_rl.analysis.evaluator import Evaluator
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.training.collector import RolloutCollector
 from oversight_rl.training.config import TrainSettings, control_high
 from oversight_rl.training.loggers import MetricLogger

@@ -1,6 +1,6 @@
 """Training checkpoints: save, load, resume, and re-load a trained policy for evaluation.
 
-A checkpoint is one sealed file (:mod:`oversight_rl.sealed`: plain containers and tensors with
+A checkpoint is one sealed file (:mod:`oversight_rl.common.sealed`: plain containers and tensors with
 their SHA-256 digest, verified at load). ``checkpoints/last.pt`` is the full resumable state:
 the composed config, the learner's state (networks, optimisers, targets, temperature, replay
 with its generator), the collector's state (carried tensordict, simulator state, episode
@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from oversight_rl.algorithms import make_learner
-from oversight_rl.checks import structured
+from oversight_rl.common.checks import structured
+from oversight_rl.common.sealed import load_sealed, save_sealed
 from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.models.actor_critic import DeterministicPolicy
-from oversight_rl.sealed import load_sealed, save_sealed
 
 KIND = "training checkpoint"
 
@@ -61,7 +61,7 @@ def load_policy(checkpoint_path: Path | str, name: str | None = None) -> Determi
 
     Returns:
         A callable ``tensordict -> tensordict`` writing ``"action"``, with ``filters`` (pass it
-        to the :class:`~oversight_rl.analysis.evaluator.Evaluator`) and ``starts`` attributes.
+        to the :class:`~oversight_rl.evaluation.evaluator.Evaluator`) and ``starts`` attributes.
     """
     state = load_checkpoint(resolve_checkpoint(checkpoint_path, "best.pt"))
     cfg = state["config"]

@@ -38,7 +38,7 @@ class RolloutCollector:
 
     Examples:
         >>> from oversight_rl.envs.factory import EnvSpec, make_env
-        >>> from oversight_rl.analysis.baselines import ConstantPolicy
+        >>> from oversight_rl.evaluation.baselines import ConstantPolicy
         >>> env = make_env(EnvSpec(), 4, "split", seed=0)
         >>> collector = RolloutCollector(env, ConstantPolicy(), 3, ["action", ("next", "reward")])
         >>> data, stats = collector.rollout()

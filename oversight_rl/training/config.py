@@ -18,15 +18,15 @@ from omegaconf import DictConfig
 
 from oversight_rl.algorithms import LEARNERS
 from oversight_rl.algorithms.base import AlgoConfig
-from oversight_rl.analysis.evaluator import EvalConfig
-from oversight_rl.checks import check_range, check_seed, structured
+from oversight_rl.common.checks import check_range, check_seed, structured
 from oversight_rl.envs.factory import EnvConfig, torch_dtype
 from oversight_rl.envs.resources import check_memory
+from oversight_rl.evaluation.evaluator import EvalConfig
+from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.models.actor_critic import ModelConfig, check_model_controls
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
-from oversight_rl.run_folder import read_summary
-from oversight_rl.threads import resolve_threads
+from oversight_rl.physics.threads import resolve_threads
 from oversight_rl.training.loggers import LoggerConfig
 
 

@@ -25,8 +25,6 @@ signal, or one during a development evaluation that no earlier signal made neces
 from __future__ import annotations
 
 import logging
-import signal
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,109 +34,15 @@ import torch
 from tqdm.auto import tqdm
 
 from oversight_rl.algorithms.base import Learner
-from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.runs.stop import InterruptGuard
 from oversight_rl.training.checkpoint import save_checkpoint
 from oversight_rl.training.collector import RolloutCollector
+from oversight_rl.training.eta import eta_seconds, final_eval_seconds, remaining_dev_evals
 from oversight_rl.training.loggers import MetricLogger
 
 TIMERS = ("simulation", "policy", "update", "dev_eval", "checkpoint")
-FINAL_BENCHMARK_FACTOR = 0.5  # a benchmark of the final report costs about half the policy's
 log = logging.getLogger(__name__)
-
-
-def remaining_dev_evals(
-    transitions: int, next_dev: int, interval: int, total: int, round_size: int
-) -> int:
-    """How many development evaluations the loop still runs: one whenever a round reaches
-    ``next_dev`` (which then moves on by whole intervals) and one after the last round.
-
-    Examples:
-        >>> remaining_dev_evals(0, 1024, 1024, 2048, 512)
-        2
-        >>> remaining_dev_evals(1536, 2048, 1024, 2048, 512)
-        1
-        >>> remaining_dev_evals(0, 10_000, 10_000, 2048, 512)
-        1
-    """
-    count = 0
-    while transitions < total:
-        transitions += round_size
-        if transitions >= next_dev or transitions >= total:
-            count += 1
-            while next_dev <= transitions:
-                next_dev += interval
-    return count
-
-
-def final_eval_seconds(
-    dev_eval_seconds: float, paths: int, dev_paths: int, benchmarks: int = 1
-) -> float:
-    """An estimate of the final evaluation: the development evaluation scaled to ``paths`` per
-    start, plus ``FINAL_BENCHMARK_FACTOR`` of that per benchmark.
-
-    >>> final_eval_seconds(10.0, 4096, 1024, benchmarks=1)
-    60.0
-    """
-    return dev_eval_seconds * paths / dev_paths * (1.0 + FINAL_BENCHMARK_FACTOR * benchmarks)
-
-
-def eta_seconds(
-    remaining_transitions: int,
-    seconds_per_transition: float,
-    remaining_dev: int,
-    dev_eval_seconds: float,
-    final_seconds: float,
-) -> float:
-    """The seconds a run still needs: the remaining training transitions at the measured rate,
-    the remaining development evaluations at the measured (or estimated) duration of one, and
-    the final evaluation.
-
-    >>> eta_seconds(1000, 0.01, 2, 5.0, 30.0)
-    50.0
-    """
-    return (
-        max(remaining_transitions, 0) * seconds_per_transition
-        + max(remaining_dev, 0) * dev_eval_seconds
-        + final_seconds
-    )
-
-
-class InterruptGuard:
-    """Ctrl-C (SIGINT) and SIGTERM handling for the training loop (a context manager; a no-op
-    off the main thread).
-
-    While ``deferring``, the first signal only sets ``requested`` (the loop stops at its next
-    resumable point); otherwise, and at a second signal, it raises ``KeyboardInterrupt``.
-    ``signum`` is the latest signal received (None before any).
-    """
-
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-    def __init__(self) -> None:
-        self.requested = False
-        self.deferring = False
-        self.signum: signal.Signals | None = None
-        self._previous: dict = {}
-
-    def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS}
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, signal.SIG_DFL if handler is None else handler)
-        self._previous = {}
-        self.deferring = False
-
-    def _handle(self, signum, frame) -> None:
-        self.signum = signal.Signals(signum)
-        if self.deferring and not self.requested:
-            self.requested = True
-            name = "Ctrl-C" if signum == signal.SIGINT else self.signum.name
-            log.info("%s: stopping at the end of this round (%s again to stop now)", name, name)
-            return
-        raise KeyboardInterrupt
 
 
 @dataclass

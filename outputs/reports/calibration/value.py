@@ -49,8 +49,8 @@ def log(args) -> None:
 def compare(args) -> None:
     import torch
 
-    from oversight_rl.analysis.evaluator import Evaluator, paired_contrast
     from oversight_rl.envs.factory import EnvSpec
+    from oversight_rl.evaluation.evaluator import Evaluator, paired_contrast
     from oversight_rl.physics import ModelParams
     from oversight_rl.training.checkpoint import load_policy
 

@@ -485,7 +485,7 @@ def build_cases(t: Path) -> list[Case]:
     lib("li43", GYM + "gymnasium.make(ID, initial_regime=7)", ["initial_regime", "7"])
     lib("li44", GYM + "gymnasium.make_vec(ID, num_envs=0, vectorization_mode="
         "'vector_entry_point')", ["num_envs"])
-    EVL = "from oversight_rl.analysis import Evaluator\nfrom oversight_rl.envs import EnvSpec\n"
+    EVL = "from oversight_rl.evaluation import Evaluator\nfrom oversight_rl.envs import EnvSpec\n"
     lib("li45", EVL + "Evaluator(EnvSpec(), paths=1)", ["paths"])
     lib("li46", EVL + "Evaluator(EnvSpec(), paths=8, seed=2024 << 32)", ["seed"],
         note="2024 << 32 (shares the paths of seed 2024 if folded)")
@@ -493,7 +493,7 @@ def build_cases(t: Path) -> list[Case]:
     lib("li48", EVL + "Evaluator(EnvSpec(), paths=8, starts=['nope'])", ["starts"])
     lib("li49", EVL + "Evaluator(EnvSpec(), paths=200_000_000)", ["paths"],
         note="huge (constructed only)")
-    lib("li50", EVL + "from oversight_rl.analysis.baselines import ConstantPolicy\n"
+    lib("li50", EVL + "from oversight_rl.evaluation.baselines import ConstantPolicy\n"
         "e = Evaluator(EnvSpec(), paths=8, progress=False)\n"
         "e.run(ConstantPolicy(switch_rate=9.0))\nexpect(False, 'nu=9 (box [0, 4]) ran')",
         ["switch_rate"], note="a constant policy outside the box")
@@ -895,8 +895,10 @@ class Runner:
 
         def target():
             import dataclasses
+
             import numpy as np
             import torch
+
             from oversight_rl.physics import ModelParams
             wrong: list[str] = []
 
@@ -1065,10 +1067,10 @@ def preload() -> None:
     import oversight_rl  # noqa: F401  (first: sets OMP_WAIT_POLICY before torch)
     for name in ("torch", "numpy", "omegaconf", "hydra", "hydra.core.config_store",
                  "tensordict", "torchrl", "torchrl.envs", "gymnasium", "matplotlib",
-                 "matplotlib.pyplot", "oversight_rl.config", "oversight_rl.cli",
+                 "matplotlib.pyplot", "oversight_rl.app.store", "oversight_rl.runs.cli",
                  "oversight_rl.physics", "oversight_rl.envs", "oversight_rl.analysis",
                  "oversight_rl.training", "oversight_rl.dgm", "oversight_rl.algorithms",
-                 "oversight_rl.runs", "oversight_rl.calibration", "oversight_rl.hydra_cli"):
+                 "oversight_rl.runs", "oversight_rl.calibration", "oversight_rl.runs.cli"):
         try:
             __import__(name)
         except Exception:  # noqa: BLE001 - absent in this version

@@ -27,11 +27,11 @@ from omegaconf import OmegaConf
 
 from oversight_rl.analysis.map_figures import plot_thresholds
 from oversight_rl.analysis.maps import MapConfig, delegation_map, rule_summary
-from oversight_rl.analysis.study import CONFIGURATIONS, configuration_label
-from oversight_rl.checks import structured
+from oversight_rl.common.checks import structured
+from oversight_rl.common.files import write_csv
+from oversight_rl.dgm.checkpoint import load_oracle
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
-from oversight_rl.maps import load_oracle
-from oversight_rl.run_folder import write_csv
+from oversight_rl.physics.configurations import CONFIGURATIONS, configuration_label
 from oversight_rl.training.checkpoint import load_policy
 
 HERE = Path(__file__).resolve().parent

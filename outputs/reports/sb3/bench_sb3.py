@@ -37,11 +37,11 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import oversight_rl.envs  # noqa: F401 (registers the Gymnasium id)
-from oversight_rl import run_folder
 from oversight_rl.envs.gym import ENV_ID
 from oversight_rl.envs.sb3 import TurbulentOversightSB3VecEnv
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.runs import record
 
 DECISIONS = 32
 
@@ -121,7 +121,7 @@ def main() -> None:
             timed_rollout(model)
             step_seconds[name] += timed_steps(model.env, actions[name])
             model._last_obs = None  # the env moved on: the next learn() starts from a reset
-    results = {"machine": run_folder.machine(), "args": vars(args)}
+    results = {"machine": record.machine(), "args": vars(args)}
     for name, model in models.items():
         transitions = args.rollouts * model.env.num_envs * DECISIONS
         results[name] = {

@@ -26,15 +26,17 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import VecNormalize
 
-from oversight_rl import run_folder
-from oversight_rl.analysis import Evaluator, PureAIPolicy
-from oversight_rl.analysis.evaluator import paired_contrast
 from oversight_rl.analysis.report import detail_table, method_table
-from oversight_rl.analysis.stats import format_cell
+from oversight_rl.common.files import write_json
 from oversight_rl.envs import EnvSpec
 from oversight_rl.envs.sb3 import SB3Policy, TurbulentOversightSB3VecEnv
+from oversight_rl.evaluation import Evaluator, PureAIPolicy
+from oversight_rl.evaluation.evaluator import paired_contrast
+from oversight_rl.evaluation.stats import format_cell
+from oversight_rl.evaluation.summary import read_summary, write_summary
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.runs.record import git_commit, run_metadata
 
 REPORTS = Path(__file__).resolve().parents[1]
 COMMITTED = {"Hawkes-PPO": REPORTS / "hawkes_ppo", "PPO": REPORTS / "ppo"}
@@ -74,16 +76,16 @@ def main() -> None:
     args.out.mkdir(parents=True)
     model.save(args.out / "model.zip")
     env.save(str(args.out / "vecnormalize.pkl"))
-    status = run_folder.write_summary(args.out, summaries["SB3 PPO"], 0.0, method="SB3 PPO",
-                                      configuration="baseline", commit=run_folder.git_commit())
-    run_folder.write_json(args.out / "benchmarks.json", {"Pure AI": summaries["Pure AI"]})
-    run_folder.write_json(args.out / "run_info.json", run_folder.run_metadata(
+    status = write_summary(args.out, summaries["SB3 PPO"], 0.0, method="SB3 PPO",
+                           configuration="baseline", commit=git_commit())
+    write_json(args.out / "benchmarks.json", {"Pure AI": summaries["Pure AI"]})
+    write_json(args.out / "run_info.json", run_metadata(
         args.seed, method="SB3 PPO", status="finished", run_status=status,
         transitions=model.num_timesteps, train_seconds=train_seconds, eval_seconds=eval_seconds,
         settings={"envs": args.envs, "eval_paths": args.eval_paths, "eval_seed": 2024, **SETTINGS},
     ))
     table_methods = {"SB3 PPO": summaries["SB3 PPO"], "Pure AI": summaries["Pure AI"]}
-    table_methods |= {name: run_folder.read_summary(folder) for name, folder in COMMITTED.items()}
+    table_methods |= {name: read_summary(folder) for name, folder in COMMITTED.items()}
     table = "\n".join([
         "# SB3 PPO on the batched adapter", "",
         (f"{model.num_timesteps:,} transitions ({args.envs:,} paths, seed {args.seed}) in "

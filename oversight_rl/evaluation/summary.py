@@ -1,37 +1,13 @@
-"""What every run writes in its folder: metadata (seed, versions, commit) and JSON results."""
+"""A run's results file, ``summary.json``: its status (valid, or invalid with the reason) first,
+then the statistics of each start; written and read here."""
 
 from __future__ import annotations
 
-import contextlib
-import csv
-import functools
 import json
 import math
-import os
-import platform
-import shlex
-import subprocess
-import sys
 from pathlib import Path
 
-import tensordict
-import torch
-import torchrl
-
-import oversight_rl
-from oversight_rl.physics import compiled
-
-
-def _plain(value):
-    """JSON-safe copy: NaN and infinities become null."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
+from oversight_rl.common.files import write_json
 
 SUMMARY_HEAD = ("status", "method", "configuration", "commit")  # summary.json's first keys
 
@@ -153,75 +129,3 @@ def _non_finite(value, key: str = "") -> str | None:
         if found:
             return found
     return None
-
-
-def write_json(path: Path, data) -> None:
-    path.write_text(json.dumps(_plain(data), indent=2, allow_nan=False) + "\n")
-
-
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """``rows`` as a CSV table, the columns in the order they first appear."""
-    columns = list(dict.fromkeys(key for row in rows for key in row))
-    with Path(path).open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns)
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-@functools.cache
-def git_commit() -> str | None:
-    """The commit of the source tree when the process first asked (a long run calls it at its
-    start), with ``+modified`` if tracked files differ from it; None outside a git checkout."""
-    def git(*args: str) -> str:
-        return subprocess.run(
-            ["git", *args], cwd=Path(oversight_rl.__file__).parent, capture_output=True,
-            text=True, timeout=10, check=True,
-        ).stdout.strip()
-
-    try:
-        commit = git("rev-parse", "HEAD")
-        modified = bool(git("status", "--porcelain", "--untracked-files=no"))
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return f"{commit}+modified" if commit and modified else commit or None
-
-
-def cpu_name() -> str:
-    """The CPU's model name (``/proc/cpuinfo`` where there is one)."""
-    cpu = platform.processor() or ""
-    with contextlib.suppress(OSError), open("/proc/cpuinfo") as f:
-        cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
-    return cpu
-
-
-def machine() -> dict:
-    """What of the machine a run's last bits depend on: the CPU and the vectorised kernels torch
-    picked for it (``ATEN_CPU_CAPABILITY``), the threads and OpenMP's wait policy."""
-    return {"platform": platform.platform(), "cpu": cpu_name(),
-            "cpu_capability": torch.backends.cpu.get_cpu_capability(),
-            "threads": torch.get_num_threads(), "kernel_threads": compiled.threads_if_loaded(),
-            "omp_wait_policy": os.environ.get("OMP_WAIT_POLICY")}
-
-
-def command_line() -> str:
-    """The command as typed (interpreter, ``-m module`` and arguments), shell-quoted."""
-    return shlex.join(getattr(sys, "orig_argv", sys.argv))
-
-
-def run_metadata(seed: int | None, **extra) -> dict:
-    """Seed, versions, commit, command line and machine of the current run."""
-    return {
-        "seed": seed,
-        "command": command_line(),
-        "commit": git_commit(),
-        "versions": {
-            "oversight_rl": oversight_rl.__version__,
-            "python": platform.python_version(),
-            "torch": torch.__version__,
-            "torchrl": torchrl.__version__,
-            "tensordict": tensordict.__version__,
-            "numba": compiled.numba_version(),
-        },
-        "machine": machine(),
-        **extra,
-    }

@@ -1,14 +1,9 @@
-"""Throughput benchmarks of the simulator stack and of training.
+"""The simulator's throughput through the env layers (``python -m oversight_rl.bench sim``).
 
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--microstep eager compiled] [--decisions 160] [--repeats 3] [--warmup 10]
         [--profile-decisions 20] [--seed 2024] [--threads N|auto] [--kernel-threads N|auto]
         [--json PATH]
-    python -m oversight_rl.bench train [--rounds 3] [--threads N|auto] [--dev] [--json PATH]
-        [Hydra overrides, e.g. algo=ppo]
-
-``train`` is :mod:`oversight_rl.training.timing`: the per-round split (simulation, policy,
-updates) and the extrapolation to the configured budget.
 
 ``sim`` runs the pure-AI policy (initial regime AI, ``nu = 0``) through four layers and reports
 path-microsteps per second (paths x microsteps per decision x decisions):
@@ -48,20 +43,18 @@ from tensordict import TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.transforms import Transform
 
-from oversight_rl import run_folder
-from oversight_rl.analysis.baselines import PureAIPolicy
-from oversight_rl.analysis.evaluator import Evaluator
-from oversight_rl.checks import check_range, check_seed, check_writable
-from oversight_rl.cli import entry_point
+from oversight_rl.common.checks import check_range, check_seed, check_writable
 from oversight_rl.envs import TurbulentOversightEnv
 from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
 from oversight_rl.envs.resources import check_memory
+from oversight_rl.evaluation.baselines import PureAIPolicy
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.physics import compiled
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI
-from oversight_rl.physics.simulator import MICROSTEPS
-from oversight_rl.threads import threads_argument, use_threads
+from oversight_rl.physics.threads import use_threads
+from oversight_rl.runs import record
 
 LAYERS = {
     "a": "(a) Simulator.advance",
@@ -76,7 +69,7 @@ def _machine() -> dict:
     import torchrl
 
     return {
-        **run_folder.machine(),
+        **record.machine(),
         "cpu_count": os.cpu_count(),
         "torch_interop_threads": torch.get_num_interop_threads(),
         "python": platform.python_version(),
@@ -479,46 +472,3 @@ def bench_sim(args: argparse.Namespace) -> dict:
             json.dump(result, f, indent=2)
         print(f"wrote {args.json}")
     return result
-
-
-@entry_point
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m oversight_rl.bench", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("sim", help="simulator throughput through the env layers")
-    sim.add_argument("--batch", type=int, nargs="+", default=[1024, 4096], help="batch sizes")
-    sim.add_argument("--dtype", choices=sorted(DTYPES), default="float32")
-    sim.add_argument("--microstep", nargs="+", choices=list(MICROSTEPS), default=["eager"],
-                     help="microstep implementations to compare (env.microstep)")
-    sim.add_argument("--decisions", type=int, default=160,
-                     help="decisions per timed run of layers (a)-(c) (160: a full horizon)")
-    sim.add_argument("--repeats", type=int, default=3, help="timed runs (best and median)")
-    sim.add_argument("--warmup", type=int, default=10, help="decisions of the warm-up run")
-    sim.add_argument("--profile-decisions", type=int, default=20,
-                     help="decisions of the 'where the time goes' section")
-    sim.add_argument("--seed", type=int, default=2024)
-    sim.add_argument("--threads", type=threads_argument,
-                     help="torch's intra-op threads, or auto (default: torch's)")
-    sim.add_argument("--kernel-threads", type=threads_argument,
-                     help="threads of the compiled microsteps (default: as torch)")
-    sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
-    sim.set_defaults(func=bench_sim)
-    sub.add_parser(
-        "train", add_help=False,
-        help="per-rollout training split and budget extrapolation of a learner "
-             "(the options of python -m oversight_rl.training.timing: --rounds, --threads, "
-             "--dev, --json and Hydra overrides such as algo=ppo)",
-    )
-    args, rest = parser.parse_known_args(argv)
-    if args.command == "train":
-        from oversight_rl.training import timing  # the training stack only when asked for
-
-        timing.main(rest)
-        return
-    parser.parse_args(argv)  # refuses unknown options of sim
-    args.func(args)
-
-
-if __name__ == "__main__":
-    main()

@@ -1,4 +1,30 @@
-"""Hydra's side of the one-line errors of :mod:`oversight_rl.cli`.
+"""A command's shell: logging, one-line errors (its own and Hydra's), interrupts and start-up
+leftovers.
+
+:func:`entry_point` wraps the task function of ``train``, ``evaluate`` and ``solve`` (inside
+Hydra's job, so that Hydra never sees these errors) and the ``main`` of ``compare`` and
+``bench``:
+
+* the project's messages go through :mod:`logging` (Hydra's job logging prints INFO to the
+  console and writes ``<run>/<job>.log``); warnings are captured into the same log; while the
+  command runs, console lines are written above its progress bars (``logging_redirect_tqdm``),
+  not glued to them;
+* the Hydra job's settings (its folder, overrides, mode) are read for the call only
+  (:mod:`oversight_rl.runs.job`): a library call after a command never takes them for its own;
+* a bad setting or input (``ValueError``, including ``CheckpointError``, and
+  ``FileNotFoundError``) prints ``error: <message>`` on one line to stderr and exits 2; an
+  invalid run (:class:`~oversight_rl.evaluation.summary.InvalidRunError`) exits 1; with
+  ``HYDRA_FULL_ERROR=1`` they are re-raised with their traceback instead, and inside a
+  multirun they are logged and re-raised so that Hydra marks that job failed and runs the
+  others;
+* a failure before the run announced its folder (:func:`~oversight_rl.runs.folder.announce`)
+  removes the Hydra run folder if it holds nothing but ``.hydra/`` and the log file, so that a
+  refused start leaves no empty folder behind; a failure after it marks the run failed in its
+  ``run_info.json``;
+* Ctrl-C exits 130 and SIGTERM 143 with one line (the entry point's own handler, e.g.
+  training's, says where it stopped and how to resume) instead of a traceback.
+
+Hydra's side:
 
 * :func:`hydra_errors` decorates a ``hydra.main`` function: Hydra's own mistakes (an unknown key
   or option, a wrong type, a run folder that cannot be made) print one ``error:`` line and
@@ -14,15 +40,32 @@
 from __future__ import annotations
 
 import functools
+import logging
 import os
 import sys
 from collections.abc import Callable
 from typing import Any
 
+from hydra.errors import HydraException
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
+from tqdm.contrib.logging import logging_redirect_tqdm
 
-EXIT_INVALID_RUN = 1  # as oversight_rl.cli
+from oversight_rl.evaluation.summary import InvalidRunError
+from oversight_rl.runs import folder, job
+from oversight_rl.runs.folder import Refused
+from oversight_rl.runs.record import git_commit
+from oversight_rl.runs.stop import (
+    STATUS,
+    RunInterrupted,
+    exit_code,
+    signal_of,
+    terminate_like_interrupt,
+)
+
+log = logging.getLogger(__name__)
+
+EXIT_INVALID_RUN = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 # set while hydra_errors asks Hydra (through HYDRA_FULL_ERROR=1) to raise its own errors instead
@@ -98,12 +141,6 @@ def _override_key_error(err: BaseException) -> str | None:
     return f"{key} is not a setting of {parent or 'the command'}{allowed}"
 
 
-class Refused(BaseException):
-    """A refusal from inside Hydra's machinery before any job starts: a callback, whose
-    ``Exception`` Hydra turns into a warning and goes on. :func:`hydra_errors` prints its
-    message as the one error line (exit 2)."""
-
-
 def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
     """Decorate a ``hydra.main`` function (see the module docstring). A multirun's failed job,
     which Hydra re-raises after the other jobs ran, is reported the same way."""
@@ -123,8 +160,6 @@ def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
             print(f"error: {err}", file=sys.stderr, flush=True)
             raise SystemExit(EXIT_BAD_INPUT) from None
         except Exception as err:  # noqa: BLE001 - every error becomes one line
-            from oversight_rl.run_folder import InvalidRunError
-
             message = _override_key_error(err) or one_line(err)
             if isinstance(err, OSError) and err.filename:  # Hydra could not make the folder
                 message = (f"cannot write {err.filename} ({err.strerror}); allowed: a writable "
@@ -151,13 +186,11 @@ def check_hydra_job(cfg: DictConfig) -> None:
     ``hydra.*`` keys are Hydra's own."""
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
-    from oversight_rl.runs.job import current
-
-    job = current()
-    if job is None:  # not a command's Hydra job
+    command = job.current()
+    if command is None:  # not a command's Hydra job
         return
-    overrides = OverridesParser.create().parse_overrides(list(job.overrides))
-    check_added_keys(cfg, overrides, set(job.choices), job.name)
+    overrides = OverridesParser.create().parse_overrides(list(command.overrides))
+    check_added_keys(cfg, overrides, set(command.choices), command.name)
     missing = sorted(OmegaConf.missing_keys(cfg))
     if missing:
         raise ValueError(
@@ -193,3 +226,110 @@ def check_added_keys(cfg: DictConfig, overrides: list, groups: set[str], command
             f"{key} is not a setting of {parent_key or command}; allowed: "
             f"{', '.join(allowed)} ({sign}{key}=... adds a key that nothing reads)"
         )
+
+
+def _flush_logs() -> None:
+    for handler in logging.getLogger().handlers:
+        handler.flush()
+
+
+def _log_to_files(level: int, message: str) -> None:
+    """Write ``message`` to the log files only (the console line goes to stderr)."""
+    record = log.makeRecord(log.name, level, __file__, 0, message, None, None)
+    for handler in logging.getLogger().handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)
+
+
+def _in_multirun() -> bool:
+    """Whether this is one job of a Hydra multirun (whose other jobs must still run)."""
+    command = job.current()
+    return command is not None and command.multirun
+
+
+def _fail(err: BaseException, code: int) -> None:
+    message = one_line(err)
+    if full_error():
+        raise err
+    if _in_multirun():  # one line in the job's log; Hydra marks the job failed and goes on
+        if not folder.remove_startup_leftovers(keep_folder=True):  # a refused job's .hydra/
+            _log_to_files(logging.ERROR, message)  # (not into the log of the run it met)
+        raise err
+    if isinstance(err, FileNotFoundError) and err.filename and str(err.filename) not in message:
+        message = f"{message}: {err.filename}"
+    if not folder.remove_startup_leftovers():
+        _log_to_files(logging.ERROR, message)
+    sys.stdout.flush()
+    print(f"error: {message}", file=sys.stderr, flush=True)
+    raise SystemExit(code)
+
+
+def setup_logging() -> None:
+    """INFO messages on the console when no logging is configured (argparse commands); warnings
+    through logging in every case (``logging.captureWarnings``)."""
+    root = logging.getLogger()
+    if not root.handlers:
+        logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
+    elif root.level > logging.INFO or root.level == logging.NOTSET:
+        root.setLevel(logging.INFO)
+    logging.captureWarnings(True)
+    # torchrl's own coloured console handler prints INFO lines (a replay storage's creation)
+    # beside the command's messages; its warnings still show
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+
+
+def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Decorate a command's task function (see the module docstring)."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        setup_logging()
+        folder.reset_announcement()
+        git_commit()  # the source at the command's start is what run_info records
+        hydra_task = bool(args) and isinstance(args[0], DictConfig)
+        with job.running(hydra_task):  # the job's settings, for this call only
+            return _run(func, hydra_task, args, kwargs)
+
+    return wrapper
+
+
+def _run(func: Callable[..., Any], hydra_task: bool, args: tuple, kwargs: dict) -> Any:
+    """Run a command's task function; its errors, interrupts and failures as the module
+    docstring says."""
+    try:
+        with terminate_like_interrupt(), logging_redirect_tqdm():  # log lines above the bars
+            if hydra_task:
+                check_hydra_job(args[0])  # +key=value that nothing reads, unset ???
+            return func(*args, **kwargs)
+    except InvalidRunError as err:
+        _fail(err, EXIT_INVALID_RUN)
+    except (ValueError, FileNotFoundError, OSError, HydraException,
+            OmegaConfBaseException) as err:
+        folder.record_end("failed", err)
+        _fail(err, EXIT_BAD_INPUT)
+    except TypeError as err:  # a setting of the wrong kind (the project's checks) only
+        if not is_setting_error(err):
+            folder.record_end("failed", err)
+            raise
+        folder.record_end("failed", err)
+        _fail(err, EXIT_BAD_INPUT)
+    except RunInterrupted as err:
+        if full_error():
+            raise
+        _log_to_files(logging.WARNING, str(err))
+        _flush_logs()
+        print(str(err), file=sys.stderr, flush=True)
+        raise SystemExit(exit_code(err.signum)) from None
+    except KeyboardInterrupt as err:
+        if full_error():
+            raise
+        folder.remove_startup_leftovers()
+        signum = signal_of(err)
+        where = folder.announced()
+        folder.record_end(STATUS[signum])
+        line = STATUS[signum] + (f"; the run folder {where} is incomplete" if where else "")
+        print(line, file=sys.stderr, flush=True)
+        raise SystemExit(exit_code(signum)) from None
+    except Exception as err:
+        folder.record_end("failed", err)
+        raise

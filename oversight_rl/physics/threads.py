@@ -24,7 +24,7 @@ import os
 
 import torch
 
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.physics import compiled
 
 AUTO = "auto"

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from oversight_rl.run_folder import read_summary
+from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.runs.folder import run_of
 from oversight_rl.runs.job import current as command_job
 from oversight_rl.training.checkpoint import load_checkpoint, resolve_checkpoint

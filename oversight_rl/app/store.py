@@ -1,7 +1,7 @@
 """The Hydra ConfigStore: every config group's schema, registered in one place.
 
 Each schema is a dataclass that lives beside what it configures (``EnvConfig`` in
-:mod:`oversight_rl.envs.factory`, ``EvalConfig`` in :mod:`oversight_rl.analysis.evaluator`, the
+:mod:`oversight_rl.envs.factory`, ``EvalConfig`` in :mod:`oversight_rl.evaluation.evaluator`, the
 training groups in :mod:`oversight_rl.training.config`, the solver's in
 :mod:`oversight_rl.dgm.config`). Defaults live in the dataclasses; the yaml files under
 ``conf/`` hold only choices. Hydra and OmegaConf check keys and types (structured configs);
@@ -14,9 +14,9 @@ from __future__ import annotations
 from hydra.core.config_store import ConfigStore
 from omegaconf import OmegaConf
 
-from oversight_rl.analysis.evaluator import EvalConfig
 from oversight_rl.analysis.maps import MapConfig
 from oversight_rl.envs.factory import EnvConfig
+from oversight_rl.evaluation.evaluator import EvalConfig
 from oversight_rl.runs.folder import RESOLVERS
 
 # the schemas that the yaml files of a group extend (``- /schema/algo/ppo@_here_``) live in

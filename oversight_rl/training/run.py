@@ -20,17 +20,18 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from oversight_rl.analysis.study import configuration_label
-from oversight_rl.run_folder import git_commit, run_metadata, write_json
+from oversight_rl.common.files import write_json
+from oversight_rl.physics.configurations import configuration_label
+from oversight_rl.physics.threads import use_threads
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import AUTO, announce, claim
-from oversight_rl.runs.report import final_report
-from oversight_rl.runs.resume import auto_resume, resume, resume_command
-from oversight_rl.runs.stop import STATUS, RunInterrupted
-from oversight_rl.threads import use_threads
+from oversight_rl.runs.record import git_commit, run_metadata
+from oversight_rl.runs.stop import STATUS, InterruptGuard, RunInterrupted
 from oversight_rl.training.build import build
 from oversight_rl.training.config import TrainSettings, check_train_config
-from oversight_rl.training.loop import InterruptGuard, Trainer
+from oversight_rl.training.loop import Trainer
+from oversight_rl.training.report import final_report
+from oversight_rl.training.resume import auto_resume, resume, resume_command
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ from collections.abc import Sequence
 
 import torch
 
-from oversight_rl.masks import rows_with_any
+from oversight_rl.common.masks import rows_with_any
 from oversight_rl.physics.params import REWARD_COMPONENTS
 
 Z90 = 1.6448536269514722  # standard normal 0.95 quantile (the spec rounds it to 1.64485)

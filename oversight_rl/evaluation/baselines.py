@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 
-from oversight_rl.checks import check_range
+from oversight_rl.common.checks import check_range
 from oversight_rl.physics.regimes import STARTS
 
 

@@ -14,9 +14,10 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from oversight_rl.analysis import report
-from oversight_rl.analysis.evaluator import Evaluator
+from oversight_rl.common.files import write_json
 from oversight_rl.envs.factory import EnvSpec
-from oversight_rl.run_folder import read_summary, write_json
+from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.training.checkpoint import load_policy
 from oversight_rl.training.config import BENCHMARKS, TrainSettings
 from oversight_rl.training.loop import TrainResult

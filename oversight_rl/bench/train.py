@@ -1,6 +1,6 @@
 """Wall-clock of training at the configured settings, and its extrapolation to the full budget.
 
-    python -m oversight_rl.training.timing [--rounds N] [--threads N|auto] [--dev] [overrides...]
+    python -m oversight_rl.bench.train [--rounds N] [--threads N|auto] [--dev] [overrides...]
 
 (also ``python -m oversight_rl.bench train``; ``--threads`` defaults to the config's ``threads``.)
 
@@ -33,11 +33,11 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import open_dict
 
 from oversight_rl.algorithms import LEARNERS
-from oversight_rl.checks import check_range, check_writable
-from oversight_rl.config import register_configs
-from oversight_rl.hydra_cli import check_added_keys
+from oversight_rl.app.store import register_configs
+from oversight_rl.common.checks import check_range, check_writable
 from oversight_rl.physics import compiled
-from oversight_rl.threads import threads_argument, use_threads
+from oversight_rl.physics.threads import threads_argument, use_threads
+from oversight_rl.runs.cli import check_added_keys
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
 

@@ -2,7 +2,7 @@
 
 :class:`Evaluator` runs a policy on ``paths`` common-noise paths per initial regime in one
 batched environment (the two starts share path identities, hence noise), collects the per-path
-records of docs/model.md section 8 and summarises them with :mod:`oversight_rl.analysis.stats`.
+records of docs/model.md section 8 and summarises them with :mod:`oversight_rl.evaluation.stats`.
 """
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from tqdm.auto import tqdm
 
-from oversight_rl.analysis.stats import BurstTracker, paired_difference, summarise
-from oversight_rl.checks import check_range, check_seed
+from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.envs.resources import check_memory
+from oversight_rl.evaluation.stats import BurstTracker, paired_difference, summarise
 from oversight_rl.physics.regimes import STARTS
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
@@ -64,7 +64,7 @@ class Evaluator:
         progress: show a progress bar.
 
     Examples:
-        >>> from oversight_rl.analysis.baselines import PureAIPolicy
+        >>> from oversight_rl.evaluation.baselines import PureAIPolicy
         >>> evaluator = Evaluator(EnvSpec(), paths=64, progress=False)
         >>> records = evaluator.run(PureAIPolicy())
         >>> sorted(records)
@@ -97,7 +97,7 @@ class Evaluator:
         (:meth:`check_policy`).
 
         Returns:
-            ``{start: records}`` with the record keys of :func:`oversight_rl.analysis.stats.summarise`
+            ``{start: records}`` with the record keys of :func:`oversight_rl.evaluation.stats.summarise`
             plus ``"reward"`` (the summed rewards, equal to the objective).
         """
         starts = self.check_policy(policy, starts)
