@@ -33,7 +33,7 @@ from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.physics.threads import use_threads
 from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.folder import announce, claim
-from oversight_rl.runs.record import git_commit, run_metadata
+from oversight_rl.runs.record import RunRecord, git_commit
 
 register_configs()
 log = logging.getLogger(__name__)
@@ -55,9 +55,8 @@ def run(cfg: DictConfig, run_dir: Path) -> Calibration:
     write_json(run_dir / "summary.json", {"status": status, "method": "calibration",
                                           "data": str(cfg.data), "commit": git_commit(),
                                           **summary(fit)})
-    write_json(run_dir / "run_info.json",
-               run_metadata(None, status="finished", method="calibration", data=str(cfg.data),
-                            wall_time_s=fit.fit_seconds))
+    RunRecord.new(run_dir, None, status="finished", method="calibration", data=str(cfg.data),
+                  wall_time_s=fit.fit_seconds).write()
     table = (run_dir / "table.md").read_text().split("\nWARNING: ")[0]
     log.info("%s", table.rstrip())
     for warning in fit.warnings:

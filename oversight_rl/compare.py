@@ -23,6 +23,7 @@ from oversight_rl.analysis import report
 from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import claim
+from oversight_rl.runs.record import RunRecord
 
 log = logging.getLogger(__name__)
 
@@ -31,7 +32,8 @@ TRAINING_FIELDS = ("transitions", "best_transitions", "best_dev_value", "dev_his
 
 
 def _json(path: Path) -> dict:
-    """A JSON file of a run folder, or ``ValueError`` naming the file if it is not JSON."""
+    """A JSON file of a run folder (``benchmarks.json``), or ``ValueError`` naming the file if
+    it is not JSON."""
     try:
         return json.loads(path.read_text())
     except json.JSONDecodeError as err:
@@ -62,10 +64,10 @@ def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int], dict[str, d
     runs of the same method are both kept, each labelled with its folder."""
     results, paths, trained = [], set(), []
     for folder in folders:
-        info_file = folder / "run_info.json"
-        info = _json(info_file) if info_file.exists() else {}
+        record = RunRecord.read(folder, "compare")
+        info = record.fields if record is not None else {}
         summary = read_summary(folder, "compare")
-        method = info.get("method") or folder.name
+        method = record.method if record is not None else folder.name
         results.append((method, folder, summary, False))
         if info.get("dev_history"):
             trained.append((method, folder, {key: info[key] for key in TRAINING_FIELDS}))

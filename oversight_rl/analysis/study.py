@@ -28,7 +28,6 @@ in the tables and in :attr:`Study.problems`, never left out silently.
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Sequence
@@ -50,6 +49,7 @@ from oversight_rl.physics.configurations import (
 )
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
+from oversight_rl.runs.record import RunRecord
 
 START_LABELS = {"ai_start": "AI start", "human_start": "Human start"}
 
@@ -230,13 +230,14 @@ def read_job(folder: Path, root: Path) -> Job:
             f"launched as sensitivity={job.choice} but its multipliers "
             f"{dict(zip(SYMBOLS, job.multipliers))} are those of {job.configuration}"
         )
-    info = folder / "run_info.json"
-    if info.is_file():
-        try:
-            run_info = json.loads(info.read_text())
-            job.wall_s, job.transitions = run_info.get("wall_time_s"), run_info.get("transitions")
-        except (json.JSONDecodeError, AttributeError) as err:
-            job.message = f"run_info.json unreadable ({err}); its run time is unknown"
+    try:
+        record = RunRecord.read(folder, "study")
+    except ValueError as err:  # the job is still tabled; its run time is unknown
+        job.message = f"run_info.json unreadable ({err}); its run time is unknown"
+        record = None
+    if record is not None:
+        job.wall_s, job.transitions = (record.fields.get("wall_time_s"),
+                                       record.fields.get("transitions"))
     if not (folder / "summary.json").is_file():
         job.status = "failed"
         log_files = sorted(p.name for p in folder.glob("*.log"))

@@ -7,9 +7,8 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from oversight_rl.common.files import write_json
 from oversight_rl.evaluation.summary import fail_if_invalid, status_line, write_summary
-from oversight_rl.runs.record import git_commit, run_metadata
+from oversight_rl.runs.record import RunRecord, git_commit
 
 log = logging.getLogger(__name__)
 
@@ -46,9 +45,8 @@ def finish(
                            configuration=configuration, commit=git_commit())
     head = [title, ""] if title else []
     (run_dir / "table.md").write_text("\n".join([*head, status_line(status), "", table, ""]))
-    write_json(run_dir / "run_info.json",
-               run_metadata(seed, status="finished", run_status=status, method=method,
-                            configuration=configuration, **info))
+    RunRecord.new(run_dir, seed, status="finished", run_status=status, method=method,
+                  configuration=configuration, **info).write()
     log.info("wrote %s (%.1f s)", run_dir / "summary.json", info.get("wall_time_s", 0.0))
     fail_if_invalid(run_dir, status)
     return status

@@ -13,7 +13,6 @@ and one given a folder that holds another multirun is refused before it writes
 from __future__ import annotations
 
 import contextlib
-import json
 import logging
 import shutil
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 
 from oversight_rl.runs.job import current
+from oversight_rl.runs.record import RunRecord
 
 AUTO = "auto"  # resume=auto: continue, skip or start the run in the job's own folder
 RUN_MARKS = ("run_info.json", "summary.json", "checkpoints", ".hydra")  # what shows a run
@@ -236,18 +236,14 @@ def record_end(status: str, error: BaseException | None = None) -> None:
     """Record in the announced run's ``run_info.json`` how it ended after its start (``failed``,
     with the error, ``interrupted`` or ``terminated``); nothing before the start, whose
     leftovers go instead."""
-    from oversight_rl.common.files import write_json
-    from oversight_rl.runs.record import run_metadata
-
     run_dir = announced()
     if run_dir is None or not run_dir.is_dir():
         return
-    path = run_dir / "run_info.json"
     try:
-        info = json.loads(path.read_text()) if path.is_file() else run_metadata(None)
-    except ValueError:
-        info = run_metadata(None)
-    info["status"] = status
+        record = RunRecord.read(run_dir) or RunRecord.new(run_dir, None)
+    except ValueError:  # a record cut short: the run's end is still recorded
+        record = RunRecord.new(run_dir, None)
+    record.fields["status"] = status
     if error is not None:
-        info["error"] = f"{type(error).__name__}: {' '.join(str(error).split())}"
-    write_json(path, info)
+        record.fields["error"] = f"{type(error).__name__}: {' '.join(str(error).split())}"
+    record.write()

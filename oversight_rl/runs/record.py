@@ -1,22 +1,29 @@
-"""What a run records of where it ran: the commit, the versions, the command line, the machine."""
+"""A run's record, ``run_info.json``: how it ended (its status), what ran, and where (the commit,
+the versions, the command line, the machine). :class:`RunRecord` is its one writer and reader."""
 
 from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import os
 import platform
 import shlex
 import subprocess
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import tensordict
 import torch
 import torchrl
 
 import oversight_rl
+from oversight_rl.common.files import write_json
 from oversight_rl.physics import compiled
+
+RECORD_FILE = "run_info.json"
 
 
 @functools.cache
@@ -76,3 +83,70 @@ def run_metadata(seed: int | None, **extra) -> dict:
         "machine": machine(),
         **extra,
     }
+
+
+@dataclass
+class RunRecord:
+    """A run folder's ``run_info.json``: ``fields`` as written (status, method, seed, versions,
+    commit, command, machine and what the command adds, such as the training's history).
+
+    Examples:
+        >>> import tempfile
+        >>> folder = Path(tempfile.mkdtemp())
+        >>> RunRecord.new(folder, seed=3, status="finished", method="Oracle").write()
+        >>> record = RunRecord.read(folder)
+        >>> record.status, record.method, record.fields["seed"]
+        ('finished', 'Oracle', 3)
+    """
+
+    folder: Path
+    fields: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def new(cls, folder: Path | str, seed: int | None, **fields: Any) -> RunRecord:
+        """A record of the current run: :func:`run_metadata` with ``fields``."""
+        return cls(Path(folder), run_metadata(seed, **fields))
+
+    @classmethod
+    def read(cls, folder: Path | str, what: str = "run") -> RunRecord | None:
+        """The folder's record, None if it has none.
+
+        Raises:
+            ValueError: naming the file, if it is not a JSON object (cut short or changed).
+        """
+        path = Path(folder) / RECORD_FILE
+        if not path.is_file():
+            return None
+        try:
+            fields = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as err:
+            raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, "
+                             "or was the file cut short?") from None
+        if not isinstance(fields, dict):
+            raise ValueError(f"{what}: {path} holds a {type(fields).__name__}; allowed: the JSON "
+                             "object a run writes")
+        return cls(Path(folder), fields)
+
+    @property
+    def path(self) -> Path:
+        return self.folder / RECORD_FILE
+
+    @property
+    def status(self) -> str | None:
+        """``finished``, ``stopped``, ``failed``, ``interrupted``, ``terminated`` or None."""
+        return self.fields.get("status")
+
+    @property
+    def method(self) -> str:
+        """What ran (``Hawkes-PPO``, ``Oracle``, ``calibration``); the folder's name if the
+        record does not say."""
+        return self.fields.get("method") or self.folder.name
+
+    def write(self) -> None:
+        write_json(self.path, self.fields)
+
+
+def method_of(folder: Path | str, what: str = "run") -> str:
+    """The method of a run folder: its record's, else the folder's name."""
+    record = RunRecord.read(folder, what)
+    return record.method if record is not None else Path(folder).name

@@ -3,7 +3,6 @@ common-noise paths, the other runs it is compared with, its tables and figures."
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from importlib.resources import files
@@ -18,6 +17,7 @@ from oversight_rl.common.files import write_json
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.runs.record import method_of
 from oversight_rl.training.checkpoint import load_policy
 from oversight_rl.training.config import BENCHMARKS, TrainSettings
 from oversight_rl.training.loop import TrainResult
@@ -78,12 +78,7 @@ def final_report(
     results.update(benchmarks)
     for other in settings.report.compare:
         other = Path(other)
-        info = (
-            json.loads((other / "run_info.json").read_text())
-            if (other / "run_info.json").exists()
-            else {}
-        )
-        results[info.get("method", other.name)] = read_summary(other, "report.compare")
+        results[method_of(other, "report.compare")] = read_summary(other, "report.compare")
 
     state = result.state
     dev = state.dev_history

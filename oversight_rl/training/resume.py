@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import json
 import logging
 import shlex
 import sys
@@ -15,6 +14,7 @@ from omegaconf import DictConfig, OmegaConf
 from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.runs.folder import run_of
 from oversight_rl.runs.job import current as command_job
+from oversight_rl.runs.record import RunRecord
 from oversight_rl.training.checkpoint import load_checkpoint, resolve_checkpoint
 
 RESUME_OVERRIDABLE = ("resume", "stop_after_transitions", "progress", "threads", "kernel_threads")
@@ -132,8 +132,8 @@ def auto_resume(cfg: DictConfig, run_dir: Path) -> tuple[DictConfig, dict | None
     """``resume=auto``: the run in ``run_dir`` is skipped when it has finished (its summary is
     returned; an invalid one raises), continues from its last checkpoint when it has one (an
     interrupted, terminated or stopped run), and starts otherwise."""
-    info = run_dir / "run_info.json"
-    if info.exists() and json.loads(info.read_text()).get("status") == "finished":
+    record = RunRecord.read(run_dir, "resume=auto")
+    if record is not None and record.status == "finished":
         log.info("resume=auto: %s has finished; skipped (resume=%s re-runs its report)",
                  run_dir, run_dir)
         return cfg, read_summary(run_dir, "resume=auto")

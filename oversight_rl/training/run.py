@@ -20,12 +20,11 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
-from oversight_rl.common.files import write_json
 from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.threads import use_threads
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import AUTO, announce, claim
-from oversight_rl.runs.record import git_commit, run_metadata
+from oversight_rl.runs.record import RunRecord, git_commit
 from oversight_rl.runs.stop import STATUS, InterruptGuard, RunInterrupted
 from oversight_rl.training.build import build
 from oversight_rl.training.config import TrainSettings, check_train_config
@@ -100,11 +99,8 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                 _stopped_by_signal(guard, settings, run_dir, trainer, info, wall0, resumable=True)
             if result.stopped:
                 info["wall_time_s"] = time.perf_counter() - wall0
-                write_json(
-                    run_dir / "run_info.json",
-                    run_metadata(settings.seed, status="stopped", training_seconds=seconds,
-                                 **info),
-                )
+                RunRecord.new(run_dir, settings.seed, status="stopped",
+                              training_seconds=seconds, **info).write()
                 log.info("stopped after %s transitions; continue with: %s",
                          f"{result.state.transitions:,}", resume_command(run_dir))
                 return None
@@ -144,8 +140,6 @@ def _stopped_by_signal(guard: InterruptGuard, settings: TrainSettings, run_dir: 
         "resume_from_transitions": saved,
         "wall_time_s": time.perf_counter() - wall0,
     }
-    write_json(
-        run_dir / "run_info.json",
-        run_metadata(settings.seed, status=status, training_seconds=dict(state.seconds), **info),
-    )
+    RunRecord.new(run_dir, settings.seed, status=status, training_seconds=dict(state.seconds),
+                  **info).write()
     raise RunInterrupted(f"{status} at {state.transitions:,} transitions; {where}", signum)

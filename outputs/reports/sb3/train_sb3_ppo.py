@@ -36,7 +36,7 @@ from oversight_rl.evaluation.stats import format_cell
 from oversight_rl.evaluation.summary import read_summary, write_summary
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
-from oversight_rl.runs.record import git_commit, run_metadata
+from oversight_rl.runs.record import RunRecord, git_commit
 
 REPORTS = Path(__file__).resolve().parents[1]
 COMMITTED = {"Hawkes-PPO": REPORTS / "hawkes_ppo", "PPO": REPORTS / "ppo"}
@@ -79,11 +79,11 @@ def main() -> None:
     status = write_summary(args.out, summaries["SB3 PPO"], 0.0, method="SB3 PPO",
                            configuration="baseline", commit=git_commit())
     write_json(args.out / "benchmarks.json", {"Pure AI": summaries["Pure AI"]})
-    write_json(args.out / "run_info.json", run_metadata(
-        args.seed, method="SB3 PPO", status="finished", run_status=status,
+    RunRecord.new(
+        args.out, args.seed, method="SB3 PPO", status="finished", run_status=status,
         transitions=model.num_timesteps, train_seconds=train_seconds, eval_seconds=eval_seconds,
         settings={"envs": args.envs, "eval_paths": args.eval_paths, "eval_seed": 2024, **SETTINGS},
-    ))
+    ).write()
     table_methods = {"SB3 PPO": summaries["SB3 PPO"], "Pure AI": summaries["Pure AI"]}
     table_methods |= {name: read_summary(folder) for name, folder in COMMITTED.items()}
     table = "\n".join([

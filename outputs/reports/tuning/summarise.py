@@ -14,9 +14,10 @@ dev_curves.png and q_vs_mc.png.
 from __future__ import annotations
 
 import csv
-import json
 import sys
 from pathlib import Path
+
+from oversight_rl.runs.record import RunRecord
 
 import matplotlib
 
@@ -27,7 +28,7 @@ COLUMNS = ("human_share", "switch_rate_mean", "human_action_mean", "human_effort
 
 
 def read(run: Path) -> dict:
-    info = json.loads((run / "run_info.json").read_text())
+    info = RunRecord.read(run, "summarise").fields
     with open(run / "metrics" / "train.csv") as f:
         rows = list(csv.DictReader(f))
     dev = info["dev_history"]
