@@ -23,6 +23,7 @@ hydra:
 
       ${hydra.help.footer}
   job:
+    name: calibrate  # the log file <run>/calibrate.log
     chdir: false
   # a folder of its own (<date>_2 if another run started in the same second); one that holds
   # another run is refused (oversight_rl/runs/folder.py)

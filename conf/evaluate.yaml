@@ -26,6 +26,7 @@ hydra:
 
       ${hydra.help.footer}
   job:
+    name: evaluate  # the log file <run>/evaluate.log
     chdir: false
   callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
     sweep_folder:

@@ -32,6 +32,7 @@ hydra:
 
       ${hydra.help.footer}
   job:
+    name: maps  # the log file <run>/maps.log
     chdir: false
   # a folder of its own (<date>_2 if another run started in the same second); one that holds
   # another run is refused (oversight_rl/runs/folder.py)

@@ -22,6 +22,7 @@ hydra:
 
       ${hydra.help.footer}
   job:
+    name: solve  # the log file <run>/solve.log
     chdir: false
   callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
     sweep_folder:

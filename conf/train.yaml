@@ -46,6 +46,7 @@ hydra:
 
       ${hydra.help.footer}
   job:
+    name: train  # the log file <run>/train.log
     chdir: false
   callbacks:  # a multirun never writes into another's folder (oversight_rl/runs/folder.py)
     sweep_folder:

@@ -19,11 +19,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from oversight_rl.app.store import register_configs
+from oversight_rl.app.command import hydra_command
 from oversight_rl.calibration.fit import Calibration, CalibrationConfig, calibrate
 from oversight_rl.calibration.log import read_log
 from oversight_rl.calibration.report import PARAMS_FILE, summary, write_run
@@ -31,11 +29,9 @@ from oversight_rl.common.checks import structured
 from oversight_rl.common.files import write_json
 from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.physics.threads import use_threads
-from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.folder import announce, claim
 from oversight_rl.runs.record import RunRecord, git_commit
 
-register_configs()
 log = logging.getLogger(__name__)
 
 
@@ -69,11 +65,7 @@ def run(cfg: DictConfig, run_dir: Path) -> Calibration:
     return fit
 
 
-@hydra_errors
-@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="calibrate")
-@entry_point
-def main(cfg: DictConfig) -> None:
-    run(cfg, Path(HydraConfig.get().runtime.output_dir))
+main = hydra_command("calibrate", run)
 
 
 if __name__ == "__main__":

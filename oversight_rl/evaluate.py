@@ -16,12 +16,10 @@ import logging
 import time
 from pathlib import Path
 
-import hydra
-from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from oversight_rl.app.store import register_configs
+from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.envs.resources import check_memory
@@ -29,11 +27,9 @@ from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
 from oversight_rl.evaluation.stats import format_table
 from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.threads import use_threads
-from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
 
-register_configs()
 log = logging.getLogger(__name__)
 
 
@@ -75,11 +71,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     return summary
 
 
-@hydra_errors
-@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="evaluate")
-@entry_point
-def main(cfg: DictConfig) -> None:
-    evaluate(cfg, Path(HydraConfig.get().runtime.output_dir))
+main = hydra_command("evaluate", evaluate)
 
 
 if __name__ == "__main__":

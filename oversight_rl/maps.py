@@ -28,8 +28,6 @@ import logging
 import time
 from pathlib import Path
 
-import hydra
-from hydra.core.hydra_config import HydraConfig
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
@@ -44,7 +42,7 @@ from oversight_rl.analysis.maps import (
     rule_rows,
 )
 from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, decision_rows, shortfall
-from oversight_rl.app.store import register_configs
+from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.common.files import write_csv, write_json
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
@@ -55,11 +53,9 @@ from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN, STARTS
 from oversight_rl.physics.simulator import Simulator
 from oversight_rl.physics.threads import use_threads
-from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
 
-register_configs()
 log = logging.getLogger(__name__)
 FIGURES = ((AI, "switch_rate"), (HUMAN, "switch_rate"), (HUMAN, "action"), (HUMAN, "effort"))
 
@@ -171,11 +167,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
     return summary
 
 
-@hydra_errors
-@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="maps")
-@entry_point
-def main(cfg: DictConfig) -> None:
-    maps(cfg, Path(HydraConfig.get().runtime.output_dir))
+main = hydra_command("maps", maps)
 
 
 if __name__ == "__main__":

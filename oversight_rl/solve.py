@@ -26,12 +26,10 @@ import logging
 import time
 from pathlib import Path
 
-import hydra
 import torch
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from oversight_rl.app.store import register_configs
+from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.common.files import write_json
 from oversight_rl.dgm.checkpoint import (
@@ -53,12 +51,10 @@ from oversight_rl.evaluation.stats import format_table
 from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.regimes import STARTS
 from oversight_rl.physics.threads import use_threads
-from oversight_rl.runs.cli import entry_point, hydra_errors
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
 from oversight_rl.runs.record import command_line
 
-register_configs()
 log = logging.getLogger(__name__)
 
 
@@ -192,11 +188,7 @@ def _print_report(report: dict) -> None:
     log.info("\n".join(lines))
 
 
-@hydra_errors
-@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="solve")
-@entry_point
-def main(cfg: DictConfig) -> None:
-    solve(cfg, Path(HydraConfig.get().runtime.output_dir))
+main = hydra_command("solve", solve)
 
 
 if __name__ == "__main__":

@@ -14,24 +14,10 @@ errors.
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import hydra
-from hydra.core.hydra_config import HydraConfig
-from omegaconf import DictConfig
-
-from oversight_rl.app.store import register_configs
-from oversight_rl.runs.cli import entry_point, hydra_errors
+from oversight_rl.app.command import hydra_command
 from oversight_rl.training.run import train
 
-register_configs()
-
-
-@hydra_errors
-@hydra.main(version_base="1.3", config_path="pkg://oversight_rl.conf", config_name="train")
-@entry_point
-def main(cfg: DictConfig) -> None:
-    train(cfg, Path(HydraConfig.get().runtime.output_dir))
+main = hydra_command("train", train)
 
 
 if __name__ == "__main__":
