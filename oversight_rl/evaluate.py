@@ -22,6 +22,7 @@ from omegaconf import DictConfig
 from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.envs.policy import as_policy
 from oversight_rl.envs.resources import check_memory
 from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
 from oversight_rl.evaluation.stats import format_table
@@ -46,13 +47,13 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
 
         policy = load_policy(cfg.checkpoint)
     else:
-        policy = instantiate(cfg.policy)
+        policy = as_policy(instantiate(cfg.policy))
     evaluator = Evaluator(
         spec,
         paths=settings.paths,
         seed=settings.seed,
         starts=list(settings.starts),
-        filters=getattr(policy, "filters", True),
+        filters=policy.filters,
         progress=settings.progress,
     )
     evaluator.check_policy(policy)  # a policy that does not fit is refused before the start
@@ -66,7 +67,7 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     # "method" labels the run in a comparison (python -m oversight_rl.compare)
     finish(run_dir, summary, settings.max_invalid_fraction, table, seed=settings.seed,
-           method=getattr(policy, "name", None) or repr(policy),
+           method=policy.label,
            configuration=configuration_label(spec.params), wall_time_s=wall)
     return summary
 

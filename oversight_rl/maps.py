@@ -46,11 +46,12 @@ from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.common.files import write_csv, write_json
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
+from oversight_rl.envs.policy import as_policy
 from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
 from oversight_rl.evaluation.stats import format_table
 from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.params import ModelParams
-from oversight_rl.physics.regimes import AI, HUMAN, STARTS
+from oversight_rl.physics.regimes import AI, HUMAN
 from oversight_rl.physics.simulator import Simulator
 from oversight_rl.physics.threads import use_threads
 from oversight_rl.runs.finish import finish
@@ -116,7 +117,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
 
         policy = load_policy(cfg.checkpoint)
     else:
-        policy = instantiate(cfg.policy)
+        policy = as_policy(instantiate(cfg.policy))
     oracle = None
     if cfg.get("oracle"):
         from oversight_rl.dgm.checkpoint import load_oracle  # the DGM stack only if needed
@@ -138,7 +139,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
     loads = found[0].loads
     if oracle is None:
         records, visits = {}, []
-        for start in [s for s in evaluator.starts if s in getattr(policy, "starts", STARTS)]:
+        for start in [s for s in evaluator.starts if s in policy.starts]:
             recorder = LoadRecorder(policy, None, loads, simulator, grid.threshold)
             records.update(evaluator.run(recorder, starts=[start]))
             visits += decision_rows(start, recorder.decisions)

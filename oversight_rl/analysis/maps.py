@@ -40,8 +40,8 @@ from tensordict import TensorDict, TensorDictBase
 
 from oversight_rl.common.checks import check_range
 from oversight_rl.envs.factory import EnvSpec
+from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.transforms import PolicyObservation, filter_update
-from oversight_rl.evaluation.evaluator import Policy
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
 from oversight_rl.physics.simulator import Simulator
@@ -257,9 +257,8 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
         policy: a callable writing ``"action"`` (physical ``(a, e, nu)``) into a tensordict.
         spec: the model (parameters, dtype, recommender) the policy acts in.
         config: the grid.
-        name: the label (default: the policy's ``name`` or ``repr``).
-        filters: show the policy the filter bank (default: its ``filters`` attribute, else
-            True).
+        name: the label (default: the policy's ``label``).
+        filters: show the policy the filter bank (default: the policy's ``filters``).
 
     Examples:
         >>> from oversight_rl.evaluation.baselines import ConstantPolicy
@@ -269,7 +268,8 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
         ((1, 2, 3, 2, 3), [[0, 0]])
     """
     config.check(spec.params)
-    filters = getattr(policy, "filters", True) if filters is None else filters
+    policy = as_policy(policy)
+    filters = policy.filters if filters is None else filters
     loads = load_states(spec, config)
     n_loads, n_x = len(loads.ages), len(config.qualities)
     out = torch.empty(len(config.times), 2, n_loads, n_x, 3, dtype=torch.float64)
@@ -279,7 +279,7 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
             with torch.no_grad():
                 action = policy(td).get("action")
             out[i, regime] = action.double().reshape(n_loads, n_x, 3)
-    label = name or getattr(policy, "name", None) or repr(policy)
+    label = name or policy.label
     return DelegationMap(label, config, loads, out)
 
 

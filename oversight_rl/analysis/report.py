@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from oversight_rl.envs.factory import EnvSpec, make_env
-from oversight_rl.evaluation.evaluator import Policy
+from oversight_rl.envs.policy import Policy
 from oversight_rl.evaluation.stats import format_cell, format_table
 from oversight_rl.physics.regimes import STARTS
 

@@ -24,8 +24,9 @@ import torch
 from tensordict import TensorDictBase
 
 from oversight_rl.analysis.maps import LoadStates
+from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.transforms import filter_columns
-from oversight_rl.evaluation.evaluator import Evaluator, Policy
+from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.evaluation.stats import mean_interval
 from oversight_rl.physics.simulator import Simulator
 
@@ -41,12 +42,12 @@ def without_filters(tensordict: TensorDictBase) -> TensorDictBase:
     return view.set("filters", torch.zeros_like(view.get("filters")))
 
 
-class LoadRecorder:
+class LoadRecorder(Policy):
     """``policy`` for the evaluator, recording the load of each decision and, with a
     ``reference``, where the two policies' switch decisions differ.
 
     Args:
-        policy: the evaluated policy (its ``filters`` attribute, if False, hides the filters).
+        policy: the evaluated policy (its ``filters``, if False, hides the filters).
         reference: the policy compared with, asked at the same states (None: loads only).
         loads: the canonical histories that name the load bins.
         simulator: the simulator whose intensity bookkeeping measures the load.
@@ -55,11 +56,10 @@ class LoadRecorder:
 
     def __init__(self, policy: Policy, reference: Policy | None, loads: LoadStates,
                  simulator: Simulator, threshold: float) -> None:
+        policy = as_policy(policy)
         self.policy, self.reference, self.loads = policy, reference, loads
         self.sim, self.threshold = simulator, float(threshold)
-        self.filters = getattr(policy, "filters", True)
-        self.starts = getattr(policy, "starts", ())
-        self.name = getattr(policy, "name", None) or repr(policy)
+        self.filters, self.starts, self.name = policy.filters, policy.starts, policy.label
         self.bins = len(loads.ages)
         self.decisions = torch.zeros(2, self.bins, dtype=torch.long)  # [regime, k]
         self.disagreements = torch.zeros(2, self.bins, dtype=torch.long)

@@ -22,10 +22,11 @@ import torch
 from tensordict import TensorDictBase
 
 from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
+from oversight_rl.envs.policy import Policy
 from oversight_rl.physics.regimes import AI, HUMAN
 
 
-class GreedyHJBPolicy:
+class GreedyHJBPolicy(Policy):
     """Greedy controls of solved value networks, as a policy for the :class:`Evaluator`.
 
     Args:

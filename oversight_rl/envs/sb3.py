@@ -49,6 +49,7 @@ except ImportError as err:  # the optional extra
 
 from oversight_rl.common.checks import check_seed
 from oversight_rl.envs.gym import Regimes, TurbulentOversightVectorEnv
+from oversight_rl.envs.policy import Policy
 from oversight_rl.envs.turbulent_oversight import ACTION_FIELDS
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
@@ -218,7 +219,7 @@ class TurbulentOversightSB3VecEnv(VecEnv):
         return {"initial_regime": np.asarray(regimes)}
 
 
-class SB3Policy:
+class SB3Policy(Policy):
     """A trained SB3 model as a policy of the project's
     :class:`~oversight_rl.evaluation.evaluator.Evaluator` (its deterministic action, mapped to the
     physical controls; observations normalised as the ``VecNormalize`` wrapper of ``env``, if

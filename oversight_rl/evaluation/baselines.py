@@ -1,9 +1,6 @@
 """Fixed benchmark policies: pure AI and constant controls.
 
-A policy is any callable that reads a tensordict of observations and writes ``"action"``
-(physical controls ``(a, e, nu)``); TorchRL modules qualify. ``starts`` lists the initial
-regimes for which the policy is meaningful; a ``check_params(params)`` method, if it has one,
-checks its settings against the model's before the evaluator runs it.
+Both follow the policy contract of :mod:`oversight_rl.envs.policy`.
 """
 
 from __future__ import annotations
@@ -12,10 +9,10 @@ import torch
 from tensordict import TensorDictBase
 
 from oversight_rl.common.checks import check_range
-from oversight_rl.physics.regimes import STARTS
+from oversight_rl.envs.policy import Policy
 
 
-class ConstantPolicy:
+class ConstantPolicy(Policy):
     """Commits the same ``(a, e, nu)`` at every decision epoch.
 
     Examples:
@@ -23,8 +20,6 @@ class ConstantPolicy:
         >>> policy.starts
         ('ai_start', 'human_start')
     """
-
-    starts: tuple[str, ...] = tuple(STARTS)
 
     def __init__(self, action: float = 0.5, effort: float = 0.5, switch_rate: float = 0.0):
         controls = {"action": action, "effort": effort, "switch_rate": switch_rate}

@@ -7,21 +7,19 @@ records of docs/model.md section 8 and summarises them with :mod:`oversight_rl.e
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
-from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from tqdm.auto import tqdm
 
 from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.resources import check_memory
 from oversight_rl.evaluation.stats import BurstTracker, paired_difference, summarise
 from oversight_rl.physics.regimes import STARTS
-
-Policy = Callable[[TensorDictBase], TensorDictBase]
 
 
 @dataclass
@@ -93,7 +91,7 @@ class Evaluator:
     def run(self, policy: Policy, starts: Sequence[str] | None = None) -> dict[str, dict]:
         """Per-path records of ``policy`` for each start it supports.
 
-        Starts the policy does not list in its ``starts`` attribute (if it has one) are skipped
+        Starts the policy is not meaningful for (its ``starts``) are skipped
         (:meth:`check_policy`).
 
         Returns:
@@ -115,18 +113,18 @@ class Evaluator:
         return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()} for i, s in enumerate(starts)}
 
     def check_policy(self, policy: Policy, starts: Sequence[str] | None = None) -> list[str]:
-        """The starts (of ``starts``, default the evaluator's) that ``policy`` lists in its
-        ``starts`` attribute, if it has one; a policy with a ``check_params`` method checks its
-        settings against the model's.
+        """The starts (of ``starts``, default the evaluator's) that ``policy`` is meaningful for
+        (its ``starts``); the policy checks its settings against the model's (``check_params``;
+        :mod:`oversight_rl.envs.policy` is the contract).
 
         Raises:
             ValueError: if it supports none of them, or its settings do not fit the model.
         """
-        supported = [s for s in (starts or self.starts) if s in getattr(policy, "starts", STARTS)]
+        policy = as_policy(policy)
+        supported = [s for s in (starts or self.starts) if s in policy.starts]
         if not supported:
             raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
-        if hasattr(policy, "check_params"):
-            policy.check_params(self.params)
+        policy.check_params(self.params)
         return supported
 
     def _rollout(self, env: TransformedEnv, policy: Policy, label: str) -> dict[str, torch.Tensor]:

@@ -35,8 +35,8 @@ from torch import nn
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 
+from oversight_rl.envs.policy import Policy
 from oversight_rl.models.routed import RegimeRouted, orthogonal_mlp
-from oversight_rl.physics.regimes import STARTS
 
 ACTIVATIONS = {"silu": nn.SiLU, "tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU}
 N_REGIMES = 2  # 0 Human, 1 AI
@@ -270,7 +270,7 @@ def make_critic(cfg: ModelConfig, observation_dim: int) -> ValueOperator:
     return ValueOperator(routed, in_keys=list(OBSERVATION_KEYS), out_keys=["state_value"])
 
 
-class DeterministicPolicy:
+class DeterministicPolicy(Policy):
     """A trained policy for the evaluator: Gaussian mean, squashed to the physical controls.
 
     Args:
@@ -285,8 +285,6 @@ class DeterministicPolicy:
         >>> DeterministicPolicy(module, filters=True, name="Hawkes-PPO")
         Hawkes-PPO
     """
-
-    starts: tuple[str, ...] = tuple(STARTS)
 
     def __init__(self, policy: TensorDictModule, filters: bool, name: str) -> None:
         self.module, self.filters, self.name = policy, bool(filters), name

@@ -1,0 +1,83 @@
+"""The policy contract: what the evaluator, the maps and the commands ask of a policy.
+
+A policy reads a tensordict of the env's observations and writes ``"action"`` (the physical
+controls ``(a, e, nu)``). Besides the call, it declares, with these defaults:
+
+* ``name``: its label in tables and run records (None: its ``repr``);
+* ``filters``: whether it reads the Hawkes filter bank (True; False: the evaluator leaves the
+  filter coordinates at zero);
+* ``starts``: the initial regimes it is meaningful for (both);
+* ``check_params(params)``: raise ``ValueError`` if its settings do not fit the model (no check).
+
+The project's policies subclass :class:`Policy`; any other callable (a TorchRL module) gets the
+defaults through :func:`as_policy`.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+from tensordict import TensorDictBase
+
+from oversight_rl.physics.regimes import STARTS
+
+
+class Policy(abc.ABC):
+    """A policy of the env, with the contract's defaults (see the module docstring)."""
+
+    name: str | None = None
+    filters: bool = True
+    starts: tuple[str, ...] = tuple(STARTS)
+
+    def check_params(self, params: Any) -> None:  # noqa: B027 - no check by default
+        """Raise ``ValueError`` naming the setting that does not fit ``params``."""
+
+    @abc.abstractmethod
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Write ``"action"`` into ``tensordict`` and return it."""
+
+    @property
+    def label(self) -> str:
+        """``name``, else the ``repr``."""
+        return self.name or repr(self)
+
+
+class _CallablePolicy(Policy):
+    """Any callable as a :class:`Policy` with the contract's defaults."""
+
+    def __init__(self, function: Any) -> None:
+        self.function = function
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self.function(tensordict)
+
+    def __repr__(self) -> str:
+        return repr(self.function)
+
+
+def as_policy(policy: Any, what: str = "policy") -> Policy:
+    """``policy`` as a :class:`Policy`: itself if it is one, any other callable with the
+    contract's defaults.
+
+    Raises:
+        TypeError: naming ``what``, for a class (not an instance) or a non-callable.
+
+    Examples:
+        >>> as_policy(lambda td: td).starts
+        ('ai_start', 'human_start')
+        >>> as_policy(Policy)
+        Traceback (most recent call last):
+        ...
+        TypeError: policy is the class Policy, not a policy; allowed: an instance (e.g. Policy(...)) or another callable that writes "action"
+    """
+    if isinstance(policy, Policy):
+        return policy
+    if isinstance(policy, type):
+        raise TypeError(f"{what} is the class {policy.__name__}, not a policy; allowed: an "
+                        f"instance (e.g. {policy.__name__}(...)) or another callable that "
+                        'writes "action"')
+    if not callable(policy):
+        raise TypeError(f"{what} is a {type(policy).__name__}, not a policy; allowed: a callable "
+                        'that reads a tensordict and writes "action"')
+    return _CallablePolicy(policy)

@@ -1,0 +1,54 @@
+"""One policy contract (oversight_rl.envs.policy): the project's policies declare it, any other
+callable gets the same defaults everywhere (evaluator, maps, shortfall)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from oversight_rl.analysis.maps import MapConfig, load_states
+from oversight_rl.analysis.shortfall import LoadRecorder
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
+from oversight_rl.envs.factory import EnvSpec
+from oversight_rl.envs.policy import Policy, as_policy
+from oversight_rl.envs.sb3 import SB3Policy
+from oversight_rl.evaluation import ConstantPolicy, Evaluator, PureAIPolicy
+from oversight_rl.models.actor_critic import DeterministicPolicy
+from oversight_rl.physics.regimes import STARTS
+
+
+@pytest.mark.parametrize("cls", [ConstantPolicy, PureAIPolicy, DeterministicPolicy,
+                                 GreedyHJBPolicy, SB3Policy, LoadRecorder])
+def test_the_projects_policies_declare_the_contract(cls):
+    assert issubclass(cls, Policy)
+
+
+def test_a_plain_callable_gets_the_contracts_defaults_everywhere():
+    def policy(td):
+        return td.set("action", torch.zeros(*td.batch_size, 3, dtype=td.get("quality").dtype))
+
+    wrapped = as_policy(policy)
+    assert (wrapped.name, wrapped.filters, wrapped.starts) == (None, True, tuple(STARTS))
+    assert wrapped.label == repr(policy)
+    wrapped.check_params(None)  # no check by default
+    spec = EnvSpec()
+    loads = load_states(spec, MapConfig(qualities=[0.0], loads=2, times=[4.0]))
+    recorder = LoadRecorder(policy, None, loads, simulator=None, threshold=1.0)
+    assert recorder.starts == tuple(STARTS)  # the recorder once defaulted to no starts
+    assert Evaluator(spec, paths=2).check_policy(policy) == list(STARTS)
+
+
+def test_the_declared_starts_and_check_are_honoured():
+    evaluator = Evaluator(EnvSpec(), paths=2)
+    assert evaluator.check_policy(PureAIPolicy()) == ["ai_start"]
+    with pytest.raises(ValueError, match=r"policy.switch_rate=9.0 is out of range"):
+        evaluator.check_policy(ConstantPolicy(switch_rate=9.0))
+
+
+@pytest.mark.parametrize("bad, message", [
+    (PureAIPolicy, r"policy is the class PureAIPolicy, not a policy; allowed: an instance"),
+    ("pure_ai", r"policy is a str, not a policy; allowed: a callable"),
+])
+def test_a_class_or_a_non_callable_is_refused_naming_the_argument(bad, message):
+    with pytest.raises(TypeError, match=message):
+        Evaluator(EnvSpec(), paths=2).run(bad)
