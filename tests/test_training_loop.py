@@ -18,14 +18,21 @@ from hydra import compose, initialize_config_module
 from oversight_rl.algorithms import Learner
 from oversight_rl.algorithms.base import AlgoConfig
 from oversight_rl.app.store import register_configs
-from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.envs.factory import EnvConfig, EnvSpec, make_env
 from oversight_rl.evaluation.baselines import ConstantPolicy
 from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.training.build import build
 from oversight_rl.training.checkpoint import load_checkpoint
 from oversight_rl.training.collector import RolloutCollector
-from oversight_rl.training.config import check_train_config
+from oversight_rl.training.config import (
+    CollectorConfig,
+    ReportConfig,
+    TrainEvalConfig,
+    TrainSettings,
+    check_train_config,
+)
 from oversight_rl.training.loggers import LoggerConfig, MetricLogger
 from oversight_rl.training.loop import Trainer
 
@@ -79,8 +86,14 @@ def _trainer(tmp_path: Path, learner: Learner, total: int, dev_interval: int) ->
     collector = RolloutCollector(env, learner.collection_policy, 1, learner.rollout_keys)
     dev = Evaluator(SPEC, paths=16, seed=1, filters=False, progress=False)
     logger = MetricLogger(tmp_path, LoggerConfig(), "stub")
-    return Trainer(learner, collector, dev, logger, tmp_path, total, dev_interval,
-                   checkpoint_interval=10**9, log_interval=ENVS * DECISIONS, progress=False)
+    settings = TrainSettings(
+        env=EnvConfig(params=SPEC.params), algo=learner.config, model=ModelConfig(),
+        collector=CollectorConfig(envs=ENVS, total_transitions=total),
+        eval=TrainEvalConfig(dev_paths=16, dev_interval=dev_interval), logger=LoggerConfig(),
+        report=ReportConfig(benchmarks=[]), seed=3, stop_after_transitions=None,
+        checkpoint_interval=10**9, log_episodes=1, threads=None, kernel_threads=None,
+        progress=False)
+    return Trainer(learner, collector, dev, logger, tmp_path, settings)
 
 
 def test_the_start_is_selected_when_training_only_harms_it(tmp_path):

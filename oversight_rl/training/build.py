@@ -49,19 +49,5 @@ def build(
         "observation_dim": observation_dim,
         "control_high": list(control_high(params)),
     }
-    trainer = Trainer(
-        learner,
-        collector,
-        dev,
-        logger,
-        run_dir,
-        settings.collector.total_transitions,
-        settings.eval.dev_interval,
-        settings.checkpoint_interval,
-        settings.log_episodes * settings.collector.envs * params.decisions_per_episode,
-        header,
-        settings.progress,
-        final_paths=settings.eval.paths,
-        final_benchmarks=len(settings.report.benchmarks),
-    )
+    trainer = Trainer(learner, collector, dev, logger, run_dir, settings, header)
     return trainer, spec

@@ -38,6 +38,7 @@ from oversight_rl.evaluation.evaluator import Evaluator
 from oversight_rl.runs.stop import InterruptGuard
 from oversight_rl.training.checkpoint import save_checkpoint
 from oversight_rl.training.collector import RolloutCollector
+from oversight_rl.training.config import TrainSettings
 from oversight_rl.training.eta import eta_seconds, final_eval_seconds, remaining_dev_evals
 from oversight_rl.training.loggers import MetricLogger
 
@@ -87,17 +88,15 @@ class Trainer:
         dev_evaluator: the development evaluator (its seed and paths select the checkpoint).
         logger: the metric sink.
         run_dir: the run folder (checkpoints go to ``run_dir/checkpoints``).
-        total_transitions: the budget (a whole number of rounds).
-        dev_interval: transitions between development evaluations.
-        checkpoint_interval: transitions between ``last.pt`` checkpoints.
-        log_interval: transitions between logged training metrics (whole episodes of every
-            path, so that a logged average does not depend on where in the episode it was
-            taken: the paths run in lockstep).
+        settings: the run's settings: the budget (``collector.total_transitions``, a whole
+            number of rounds), the cadences (``eval.dev_interval`` transitions between
+            development evaluations, ``checkpoint_interval`` between ``last.pt`` checkpoints,
+            ``log_episodes`` whole episodes of every path between logged training metrics, so
+            that a logged average does not depend on where in the episode it was taken: the
+            paths run in lockstep), ``progress``, and for the ETA the final evaluation's
+            ``eval.paths`` and ``report.benchmarks``.
         header: entries stored in every checkpoint besides the loop's own (the composed config,
             observation size, control bounds).
-        progress: show the progress bar.
-        final_paths: paths per start of the final evaluation (for the ETA).
-        final_benchmarks: benchmark policies the final report evaluates (for the ETA).
     """
 
     def __init__(
@@ -107,14 +106,8 @@ class Trainer:
         dev_evaluator: Evaluator,
         logger: MetricLogger,
         run_dir: Path,
-        total_transitions: int,
-        dev_interval: int,
-        checkpoint_interval: int,
-        log_interval: int,
+        settings: TrainSettings,
         header: dict[str, Any] | None = None,
-        progress: bool = True,
-        final_paths: int | None = None,
-        final_benchmarks: int = 0,
     ) -> None:
         self.learner, self.collector, self.dev_evaluator, self.logger = (
             learner,
@@ -123,16 +116,18 @@ class Trainer:
             logger,
         )
         self.run_dir = Path(run_dir)
-        self.total = int(total_transitions)
+        self.total = int(settings.collector.total_transitions)
         self.round_size = collector.batch_size * collector.decisions
         if self.total % self.round_size:
             raise ValueError(
                 f"the budget of {self.total} transitions is not a whole number of rounds of "
                 f"{self.round_size}"
             )
-        self.dev_interval = int(dev_interval)
-        self.checkpoint_interval, self.log_interval = int(checkpoint_interval), int(log_interval)
-        self.header, self.progress = header or {}, progress
+        self.dev_interval = int(settings.eval.dev_interval)
+        self.checkpoint_interval = int(settings.checkpoint_interval)
+        self.log_interval = (settings.log_episodes * collector.batch_size
+                             * settings.env.params.decisions_per_episode)
+        self.header, self.progress = header or {}, settings.progress
         self.state = LoopState(
             next_dev=self.dev_interval,
             next_checkpoint=self.checkpoint_interval,
@@ -140,8 +135,7 @@ class Trainer:
         )
         self.best_path = self.run_dir / "checkpoints" / "best.pt"
         self.last_path = self.run_dir / "checkpoints" / "last.pt"
-        self.final_paths, self.final_benchmarks = final_paths, int(final_benchmarks)
-        self.interrupts = InterruptGuard()  # inert unless entered (see train)
+        self.final_paths, self.final_benchmarks = settings.eval.paths, len(settings.report.benchmarks)
         self.saved_transitions: int | None = None  # transitions of the latest last.pt
         self._timing = {"train_seconds": 0.0, "train_transitions": 0, "dev_seconds": None}
 
@@ -222,8 +216,10 @@ class Trainer:
         bar.set_postfix(postfix, refresh=False)
 
     # ------------------------------------------------------------------ the loop
-    def run(self, stop_after: int | None = None) -> TrainResult:
-        """Train until the budget is spent (or until ``stop_after`` transitions in total)."""
+    def run(self, stop_after: int | None = None,
+            interrupts: InterruptGuard | None = None) -> TrainResult:
+        """Train until the budget is spent (or until ``stop_after`` transitions in total);
+        ``interrupts``, an entered guard, defers Ctrl-C and SIGTERM to the end of a round."""
         size, s = self.round_size, self.state
         bar = tqdm(
             total=self.total,
@@ -237,7 +233,7 @@ class Trainer:
             bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}, {rate_fmt}{postfix}]",
         )
         stopped = interrupted = False
-        guard = self.interrupts
+        guard = interrupts or InterruptGuard()  # not entered: inert
         guard.deferring = True
         try:
             if not s.dev_history:  # the initial policy is a candidate: a learner that only

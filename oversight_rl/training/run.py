@@ -17,6 +17,7 @@ import logging
 import signal
 import time
 from pathlib import Path
+from typing import NoReturn
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -74,7 +75,6 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
         "configuration": configuration_label(settings.env.params),
     }
     with InterruptGuard() as guard:
-        trainer.interrupts = guard
         announce(run_dir, f"train {settings.algo.label}")
         if checkpoint is not None:
             log.info(
@@ -83,7 +83,7 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
             )
         try:
             try:
-                result = trainer.run(settings.stop_after_transitions)
+                result = trainer.run(settings.stop_after_transitions, guard)
             finally:
                 trainer.logger.close()
             info.update(
@@ -94,9 +94,9 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                 dev_history=result.state.dev_history,
                 learner_state=trainer.learner.final_state(),
             )
-            seconds = dict(result.state.seconds)
             if result.interrupted:
                 _stopped_by_signal(guard, settings, run_dir, trainer, info, wall0, resumable=True)
+            seconds = dict(result.state.seconds)
             if result.stopped:
                 info["wall_time_s"] = time.perf_counter() - wall0
                 RunRecord.new(run_dir, settings.seed, status="stopped",
@@ -106,19 +106,19 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
                 return None
             t0 = time.perf_counter()
             final = final_report(settings, run_dir, result, spec, trainer.learner.final_state())
+            seconds["final_evaluation_and_report"] = time.perf_counter() - t0
+            info["wall_time_s"] = time.perf_counter() - wall0
+            finish(run_dir, final.summary, settings.eval.max_invalid_fraction, final.table,
+                   title=final.title, seed=settings.seed, training_seconds=seconds, **info)
+            return final.summary
         except KeyboardInterrupt as err:
             if isinstance(err, RunInterrupted):
                 raise
             _stopped_by_signal(guard, settings, run_dir, trainer, info, wall0, resumable=False)
-    seconds["final_evaluation_and_report"] = time.perf_counter() - t0
-    info["wall_time_s"] = time.perf_counter() - wall0
-    finish(run_dir, final.summary, settings.eval.max_invalid_fraction, final.table,
-           title=final.title, seed=settings.seed, training_seconds=seconds, **info)
-    return final.summary
 
 
 def _stopped_by_signal(guard: InterruptGuard, settings: TrainSettings, run_dir: Path,
-                       trainer: Trainer, info: dict, wall0: float, resumable: bool) -> None:
+                       trainer: Trainer, info: dict, wall0: float, resumable: bool) -> NoReturn:
     """Record a Ctrl-C or SIGTERM in ``run_info.json`` and raise :class:`RunInterrupted` with
     its line."""
     state = trainer.state
