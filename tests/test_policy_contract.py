@@ -45,6 +45,22 @@ def test_the_declared_starts_and_check_are_honoured():
         evaluator.check_policy(ConstantPolicy(switch_rate=9.0))
 
 
+def test_a_callable_keeps_what_it_declares_of_the_contract():
+    class Declared:
+        name, filters, starts = "rule", False, ("ai_start",)
+
+        def check_params(self, params):
+            raise ValueError("policy.threshold=9 is out of range")
+
+        def __call__(self, td):
+            return td
+
+    wrapped = as_policy(Declared())
+    assert (wrapped.label, wrapped.filters, wrapped.starts) == ("rule", False, ("ai_start",))
+    with pytest.raises(ValueError, match="policy.threshold=9"):
+        Evaluator(EnvSpec(), paths=2).check_policy(Declared())
+
+
 @pytest.mark.parametrize("bad, message", [
     (PureAIPolicy, r"policy is the class PureAIPolicy, not a policy; allowed: an instance"),
     ("pure_ai", r"policy is a str, not a policy; allowed: a callable"),

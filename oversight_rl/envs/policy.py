@@ -9,8 +9,8 @@ controls ``(a, e, nu)``). Besides the call, it declares, with these defaults:
 * ``starts``: the initial regimes it is meaningful for (both);
 * ``check_params(params)``: raise ``ValueError`` if its settings do not fit the model (no check).
 
-The project's policies subclass :class:`Policy`; any other callable (a TorchRL module) gets the
-defaults through :func:`as_policy`.
+The project's policies subclass :class:`Policy`; any other callable (a TorchRL module, a user's
+class) gets through :func:`as_policy` what it declares of these and the defaults for the rest.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class Policy(abc.ABC):
     filters: bool = True
     starts: tuple[str, ...] = tuple(STARTS)
 
-    def check_params(self, params: Any) -> None:  # noqa: B027 - no check by default
+    def check_params(self, params: Any) -> None:
         """Raise ``ValueError`` naming the setting that does not fit ``params``."""
 
     @abc.abstractmethod
@@ -44,10 +44,18 @@ class Policy(abc.ABC):
 
 
 class _CallablePolicy(Policy):
-    """Any callable as a :class:`Policy` with the contract's defaults."""
+    """Any callable as a :class:`Policy`: what it declares of the contract, else the defaults."""
 
     def __init__(self, function: Any) -> None:
         self.function = function
+        for key in ("name", "filters", "starts"):
+            if hasattr(function, key):
+                setattr(self, key, getattr(function, key))
+
+    def check_params(self, params: Any) -> None:
+        check = getattr(self.function, "check_params", None)
+        if check is not None:
+            check(params)
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         return self.function(tensordict)
@@ -57,8 +65,8 @@ class _CallablePolicy(Policy):
 
 
 def as_policy(policy: Any, what: str = "policy") -> Policy:
-    """``policy`` as a :class:`Policy`: itself if it is one, any other callable with the
-    contract's defaults.
+    """``policy`` as a :class:`Policy`: itself if it is one; any other callable with what it
+    declares of the contract and the defaults for the rest.
 
     Raises:
         TypeError: naming ``what``, for a class (not an instance) or a non-callable.
