@@ -21,6 +21,12 @@ def test_every_subpackage_is_listed_in_pyproject():
     assert "oversight_rl.conf" in listed
 
 
+def test_the_typed_marker_ships():
+    """``py.typed`` (PEP 561): the annotated API reaches users' type checkers."""
+    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    assert "py.typed" in data["oversight_rl"] and (ROOT / "oversight_rl" / "py.typed").is_file()
+
+
 def test_every_config_folder_is_shipped():
     patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
         "package-data"]["oversight_rl.conf"]
