@@ -1,11 +1,12 @@
-"""The CT-DDPG loss (docs/model.md section 7.4) as a TorchRL :class:`~torchrl.objectives.LossModule`.
+"""The CT-DDPG loss (docs/model.md section 7.4) as a TorchRL
+:class:`~torchrl.objectives.LossModule`.
 
 A batch is a tensordict ``[segments, max_length]`` of consecutive decisions of one path each,
 padded to the longest allowed length, with a boolean ``"segment_mask"`` ``[S, L, 1]`` that is
 true on the segment's own decisions (a prefix of each row). With
-``V(o) = g(x) / scale + (T - t) v(o)`` (:class:`~oversight_rl.models.continuous_time.TerminalValue`),
-the rate ``q(o, v)`` and the actor ``mu(o)``, the loss of a segment ``k .. k + l - 1`` is the
-squared integrated residual
+``V(o) = g(x) / scale + (T - t) v(o)``
+(:class:`~oversight_rl.models.continuous_time.TerminalValue`), the rate ``q(o, v)`` and the actor
+``mu(o)``, the loss of a segment ``k .. k + l - 1`` is the squared integrated residual
 
     ( Vbar(o_{k+l}) - V(o_k) + sum_j ( r_run_j / scale - delta * A(o_j, v_j) ) )^2,
     A(o, v) = q(o, v) - q(o, mu(o)),

@@ -1,4 +1,5 @@
-"""Hawkes-PPO and PPO (docs/model.md section 7.1 and 7.2): TorchRL's ClipPPOLoss on regime-routed networks.
+"""Hawkes-PPO and PPO (docs/model.md section 7.1 and 7.2): TorchRL's ClipPPOLoss on regime-routed
+networks.
 
 Per rollout ``[envs, decisions]``:
 

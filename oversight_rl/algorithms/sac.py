@@ -2,10 +2,11 @@
 
 A tanh-squashed Gaussian actor over the normalised controls (log-density of the *squashed*
 distribution, tanh Jacobian included; log-std clipped to ``[model.log_std_min,
-model.log_std_max]``, initially ``model.log_std_init``), twin critics ``Q(o, v)`` per regime (two networks built
-apart, each orthogonally initialised) with Polyak target critics, and a learned temperature: it starts at ``alpha_init`` (0.01) and follows
-``-log alpha (log pi + target_entropy)`` with Adam at ``alpha_lr``, clamped to
-``[alpha_min, alpha_max]`` after each update. The critic target of a transition is
+model.log_std_max]``, initially ``model.log_std_init``), twin critics ``Q(o, v)`` per regime (two
+networks built apart, each orthogonally initialised) with Polyak target critics, and a learned
+temperature: it starts at ``alpha_init`` (0.01) and follows ``-log alpha (log pi + target_entropy)``
+with Adam at ``alpha_lr``, clamped to ``[alpha_min, alpha_max]`` after each update. The critic
+target of a transition is
 
     r / 50 + gamma (1 - terminated) (min_i Qbar_i(o', v') - alpha log pi(v' | o')),
     v' ~ pi(. | o'),

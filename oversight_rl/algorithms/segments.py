@@ -117,7 +117,8 @@ class SegmentReplay:
 
     def load_state_dict(self, state: dict) -> None:
         ring = state["ring"]
-        self._ring = None if ring is None else TensorDict(ring).auto_batch_size_(batch_dims=2).clone()
+        self._ring = (None if ring is None
+                      else TensorDict(ring).auto_batch_size_(batch_dims=2).clone())
         self.cursor, self.steps = int(state["cursor"]), int(state["steps"])
         self.capacity = int(state["capacity"])
 

@@ -1,4 +1,5 @@
-"""The sensitivity study (docs/model.md sections 3 and 8, table 2) from the run folders of a multirun.
+"""The sensitivity study (docs/model.md sections 3 and 8, table 2) from the run folders of a
+multirun.
 
 :func:`load_study` finds the job folders under a multirun folder (``python -m oversight_rl.train
 --multirun experiment=sensitivity`` or ``experiment=seeds``), identifies each job's

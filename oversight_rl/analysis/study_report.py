@@ -3,8 +3,8 @@
 :func:`write_study` writes ``table.md`` / ``table.csv`` (table 2 and the paired contrasts),
 ``contrasts.csv``, ``runs.csv`` (each job's wall time, also a section of ``table.md``),
 ``seeds.md`` / ``seeds.csv`` (across training seeds), ``figures/sensitivity.png`` and, with
-several training seeds, ``figures/seeds.png`` into a folder; failed, invalid or missing configurations keep their
-row, with their status.
+several training seeds, ``figures/seeds.png`` into a folder; failed, invalid or missing
+configurations keep their row, with their status.
 """
 
 from __future__ import annotations

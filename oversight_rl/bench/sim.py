@@ -191,7 +191,7 @@ def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int
     }
 
 
-# ---------------------------------------------------------------------------------- where the time goes
+# ------------------------------------------------------------------------- where the time goes
 def profile_simulator(setup: _Setup, decisions: int, top: int = 15) -> dict:
     """``torch.profiler`` (CPU) of ``decisions`` raw ``Simulator.advance`` calls."""
     from torch.profiler import ProfilerActivity, profile
@@ -427,7 +427,8 @@ def bench_sim(args: argparse.Namespace) -> dict:
           f"python {machine['python']}")
     print(f"config: batch {' '.join(map(str, args.batch))}, {args.dtype}, {args.decisions} of "
           f"{full} decisions x {params.microsteps_per_decision} microsteps, {args.repeats} "
-          f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, seed {args.seed}")
+          f"repeat(s) after a {min(args.warmup, args.decisions)}-decision warm-up, "
+          f"seed {args.seed}")
 
     started = time.perf_counter()
     recommender = NominalRecommender(params)

@@ -108,7 +108,8 @@ def check_range(
         lo = "-inf" if low is None else low
         hi = "inf" if high is None else high
         kind = "integers in " if integer else ""
-        raise ValueError(f"{name}={value!r} is out of range; allowed: {kind}{left}{lo}, {hi}{right}")
+        raise ValueError(
+            f"{name}={value!r} is out of range; allowed: {kind}{left}{lo}, {hi}{right}")
 
 
 def check_seed(name: str, value) -> int:
@@ -119,7 +120,7 @@ def check_seed(name: str, value) -> int:
         >>> check_seed("eval.seed", 2**32)
         Traceback (most recent call last):
         ...
-        ValueError: eval.seed=4294967296 is out of range; allowed: integers in [0, 4294967295] (the noise streams hash 32-bit seeds)
+        ValueError: eval.seed=4294967296 is out of range; allowed: integers in [0, 4294967295] ...
     """
     if isinstance(value, numbers.Integral) and not isinstance(value, bool):
         value = int(value)

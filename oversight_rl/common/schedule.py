@@ -28,7 +28,8 @@ def cosine_factor(n: float, start: float, end: float, final: float) -> float:
 
 def set_learning_rates(config, transitions: int, optimisers) -> float:
     """Set each ``(optimiser, base rate)`` to ``base * c(n)`` at ``n = transitions``, with
-    ``c`` the :func:`cosine_factor` of an algo config's ``lr_decay_*`` settings; returns ``c(n)``."""
+    ``c`` the :func:`cosine_factor` of an algo config's ``lr_decay_*`` settings; returns
+    ``c(n)``."""
     factor = cosine_factor(
         transitions, config.lr_decay_start, config.lr_decay_end, config.lr_final_factor
     )

@@ -33,7 +33,8 @@ from oversight_rl.physics.params import ModelParams
 
 @dataclass
 class CollocationConfig:
-    """The numbers of the collocation distributions (defaults: the oracle's, docs/model.md section 6)."""
+    """The numbers of the collocation distributions (defaults: the oracle's, docs/model.md
+    section 6)."""
 
     rate_low: float = 0.15
     rate_high: float = 1.25

@@ -226,7 +226,8 @@ class BenchmarkHJB:
         """Input rows ``[t, x, (zeta), z^S, z^A]`` ``[B, in_features]``."""
         if points.z.shape[1:] != (2, self.n_filters):
             raise ValueError(
-                f"z must be the active filters [B, 2, {self.n_filters}], got {tuple(points.z.shape)}"
+                f"z must be the active filters [B, 2, {self.n_filters}], got "
+                f"{tuple(points.z.shape)}"
             )
         columns = [points.t[:, None], points.x[:, None]]
         if self.with_error:

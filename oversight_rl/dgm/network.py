@@ -63,7 +63,8 @@ class DGMNet(nn.Module):
         super().__init__()
         if in_features < 1 or width < 1 or depth < 1:
             raise ValueError(
-                f"DGMNet needs in_features, width and depth >= 1, got {in_features}, {width}, {depth}"
+                f"DGMNet needs in_features, width and depth >= 1, got {in_features}, {width}, "
+                f"{depth}"
             )
         self.in_features, self.width, self.depth = int(in_features), int(width), int(depth)
         self.input_layer = nn.Linear(in_features, width)

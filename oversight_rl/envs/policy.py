@@ -77,7 +77,7 @@ def as_policy(policy: Any, what: str = "policy") -> Policy:
         >>> as_policy(Policy)
         Traceback (most recent call last):
         ...
-        TypeError: policy is the class Policy, not a policy; allowed: an instance (e.g. Policy(...)) or another callable that writes "action"
+        TypeError: policy is the class Policy, not a policy; allowed: an instance (e.g. ...
     """
     if isinstance(policy, Policy):
         return policy

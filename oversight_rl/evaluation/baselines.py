@@ -35,7 +35,7 @@ class ConstantPolicy(Policy):
             >>> ConstantPolicy(switch_rate=9.0).check_params(ModelParams())
             Traceback (most recent call last):
             ...
-            ValueError: policy.switch_rate=9.0 is out of range; allowed: [0.0, 4.0] (env.params.switch_rate_max)
+            ValueError: policy.switch_rate=9.0 is out of range; allowed: [0.0, 4.0] (env.params...
         """
         bounds = ("action_max", "effort_max", "switch_rate_max")
         for name, value, bound in zip(("action", "effort", "switch_rate"), self.controls, bounds,

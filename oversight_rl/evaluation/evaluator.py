@@ -95,8 +95,9 @@ class Evaluator:
         (:meth:`check_policy`).
 
         Returns:
-            ``{start: records}`` with the record keys of :func:`oversight_rl.evaluation.stats.summarise`
-            plus ``"reward"`` (the summed rewards, equal to the objective).
+            ``{start: records}`` with the record keys of
+            :func:`oversight_rl.evaluation.stats.summarise` plus ``"reward"`` (the summed
+            rewards, equal to the objective).
         """
         starts = self.check_policy(policy, starts)
         n = self.paths
@@ -110,7 +111,8 @@ class Evaluator:
             seed=self.seed,
         )
         records = self._rollout(env, policy, f"evaluate {policy!r}")
-        return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()} for i, s in enumerate(starts)}
+        return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()}
+                for i, s in enumerate(starts)}
 
     def check_policy(self, policy: Policy, starts: Sequence[str] | None = None) -> list[str]:
         """The starts (of ``starts``, default the evaluator's) that ``policy`` is meaningful for

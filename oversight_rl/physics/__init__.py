@@ -5,4 +5,5 @@ microstep simulator and the regimes."""
 from oversight_rl.physics.params import CHANNELS, REWARD_COMPONENTS, ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN, STARTS, initial_regimes
 
-__all__ = ["AI", "CHANNELS", "HUMAN", "REWARD_COMPONENTS", "STARTS", "ModelParams", "initial_regimes"]
+__all__ = ["AI", "CHANNELS", "HUMAN", "REWARD_COMPONENTS", "STARTS", "ModelParams",
+           "initial_regimes"]

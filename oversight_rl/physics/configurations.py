@@ -8,8 +8,8 @@ from collections.abc import Sequence
 MULTIPLIERS = ("excitation_scale", "human_cost_scale", "switch_fee_scale")
 SYMBOLS = ("s_A", "s_c", "s_K")
 
-# the 11 configurations of docs/model.md section 3: (excitation_scale, human_cost_scale, switch_fee_scale),
-# in the order of table 2; the option names of the conf/sensitivity group
+# the 11 configurations of docs/model.md section 3: (excitation_scale, human_cost_scale,
+# switch_fee_scale), in the order of table 2; the option names of the conf/sensitivity group
 CONFIGURATIONS: dict[str, tuple[float, float, float]] = {
     "baseline": (1.0, 1.0, 1.0),
     "excitation_0.5": (0.5, 1.0, 1.0),

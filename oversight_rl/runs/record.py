@@ -122,9 +122,10 @@ class RunRecord:
         except (json.JSONDecodeError, UnicodeDecodeError) as err:
             raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, "
                              "or was the file cut short?") from None
-        if not isinstance(fields, dict):
-            raise ValueError(f"{what}: {path} holds a {type(fields).__name__}; allowed: the JSON "
-                             "object a run writes")
+        if not isinstance(fields, dict):  # the file's content is wrong, not an argument
+            raise ValueError(  # noqa: TRY004
+                f"{what}: {path} holds a {type(fields).__name__}; allowed: the JSON object a "
+                "run writes")
         return cls(Path(folder), fields)
 
     @property

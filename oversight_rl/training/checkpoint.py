@@ -1,7 +1,7 @@
 """Training checkpoints: save, load, resume, and re-load a trained policy for evaluation.
 
-A checkpoint is one sealed file (:mod:`oversight_rl.common.sealed`: plain containers and tensors with
-their SHA-256 digest, verified at load). ``checkpoints/last.pt`` is the full resumable state:
+A checkpoint is one sealed file (:mod:`oversight_rl.common.sealed`: plain containers and tensors
+with their SHA-256 digest, verified at load). ``checkpoints/last.pt`` is the full resumable state:
 the composed config, the learner's state (networks, optimisers, targets, temperature, replay
 with its generator), the collector's state (carried tensordict, simulator state, episode
 counters), the loop's position (rounds, transitions, next evaluation, checkpoint and log, best

@@ -6,14 +6,15 @@ hook ``learner.before_collect``, one :meth:`RolloutCollector.rollout` of
 vector step) and ``learner.update``. Every cadence counts transitions: every ``dev_interval``
 transitions (and before the first round and after the last) it evaluates the learner's
 deterministic policy on the development paths and writes the policy-only ``best.pt`` when the
-equal-weight mean of the start values improves (the initial policy is a candidate too); every ``checkpoint_interval`` transitions (and at the end, a stop or a
-Ctrl-C) it writes the full resumable ``last.pt``, so that a run stopped after round ``k`` and
-resumed is identical, bit for bit, to an uninterrupted one (the development evaluation runs
-under ``torch.random.fork_rng``, so it never moves the training RNG); every ``log_interval``
-transitions (whole episodes of every path) it logs the metrics averaged since the last log. A progress bar shows
-transitions, rate, the latest development value and an ETA (:func:`eta_seconds`) that counts
-the remaining rounds, the remaining development evaluations and the final evaluation; metrics
-go to the run's logger under ``train/``, ``eval/`` and ``time/``.
+equal-weight mean of the start values improves (the initial policy is a candidate too); every
+``checkpoint_interval`` transitions (and at the end, a stop or a Ctrl-C) it writes the full
+resumable ``last.pt``, so that a run stopped after round ``k`` and resumed is identical, bit for
+bit, to an uninterrupted one (the development evaluation runs under ``torch.random.fork_rng``, so it
+never moves the training RNG); every ``log_interval`` transitions (whole episodes of every path) it
+logs the metrics averaged since the last log. A progress bar shows transitions, rate, the latest
+development value and an ETA (:func:`eta_seconds`) that counts the remaining rounds, the remaining
+development evaluations and the final evaluation; metrics go to the run's logger under ``train/``,
+``eval/`` and ``time/``.
 
 Ctrl-C or SIGTERM during training (an :class:`InterruptGuard` installed by the caller) lets the
 current round finish, runs what is due after it (development evaluation, checkpoint), writes
@@ -135,7 +136,8 @@ class Trainer:
         )
         self.best_path = self.run_dir / "checkpoints" / "best.pt"
         self.last_path = self.run_dir / "checkpoints" / "last.pt"
-        self.final_paths, self.final_benchmarks = settings.eval.paths, len(settings.report.benchmarks)
+        self.final_paths = settings.eval.paths
+        self.final_benchmarks = len(settings.report.benchmarks)
         self.saved_transitions: int | None = None  # transitions of the latest last.pt
         self._timing = {"train_seconds": 0.0, "train_transitions": 0, "dev_seconds": None}
 

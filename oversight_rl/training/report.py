@@ -43,7 +43,8 @@ def benchmark_policy(name: str):
 
 def _learner_line(state: dict[str, float]) -> str:
     """``Learner at the end of training: alpha 0.0123, updates 30656, ...``"""
-    return "Learner at the end of training: " + ", ".join(f"{k} {v:.6g}" for k, v in state.items()) + "."
+    learned = ", ".join(f"{k} {v:.6g}" for k, v in state.items())
+    return f"Learner at the end of training: {learned}."
 
 
 def final_report(
