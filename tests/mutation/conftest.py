@@ -1,0 +1,3 @@
+"""The mutation check is a tool, not a test: pytest collects nothing here (see run.py)."""
+
+collect_ignore_glob = ["*.py"]
