@@ -20,7 +20,6 @@ import torch
 from scipy import optimize, stats
 from tensordict import TensorDict
 
-from oversight_rl.analysis.evaluator import paired_contrast
 from oversight_rl.analysis.maps import (
     NONE,
     DelegationMap,
@@ -30,7 +29,6 @@ from oversight_rl.analysis.maps import (
     rule_summary,
 )
 from oversight_rl.analysis.shortfall import NEVER, LoadRecorder, Shortfall, shortfall
-from oversight_rl.analysis.stats import Z90, format_cell, mean_interval, ratio_interval
 from oversight_rl.analysis.study import BASELINE, Job, Study, contrasts, seed_rows
 from oversight_rl.calibration.bootstrap import p_values, studentized_interval
 from oversight_rl.calibration.fit import BOUNDS, CalibrationConfig, calibrate, spectral_radius
@@ -39,6 +37,9 @@ from oversight_rl.calibration.history import histories
 from oversight_rl.calibration.likelihood import PARAMETERS, LogLikelihood, MixtureKernel
 from oversight_rl.calibration.profile import profile_interval
 from oversight_rl.calibration.simulate import Schedule, simulate_log
+from oversight_rl.envs.policy import Policy
+from oversight_rl.evaluation.evaluator import paired_contrast
+from oversight_rl.evaluation.stats import Z90, format_cell, mean_interval, ratio_interval
 from oversight_rl.physics.kernel import fit_shape
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
@@ -343,13 +344,11 @@ def _decision(t: float, n: int) -> TensorDict:
                       batch_size=[n])
 
 
-class _Switch:
+class _Switch(Policy):
     """A policy whose switch rates are set per call (its ``nu`` list)."""
 
-    filters = True
-
-    def __init__(self):
-        self.nu = None
+    def __init__(self, name: str | None = None):
+        self.name, self.nu = name, None
 
     def __call__(self, td):
         nu = torch.tensor(self.nu, dtype=torch.float64)
@@ -408,7 +407,7 @@ class _Evaluator:
         self.objectives, self.invalid, self.worst = objectives, invalid, worst
 
     def run(self, policy, starts):
-        name = policy.policy.name if isinstance(policy, LoadRecorder) else policy.name
+        name = policy.name
         if isinstance(policy, LoadRecorder):
             policy.worst_load = torch.tensor(self.worst)
             policy.worst_time = torch.zeros(len(self.worst), dtype=torch.float64)
@@ -419,7 +418,7 @@ def test_shortfall_is_policy_minus_reference_on_paths_valid_under_both():
     evaluator = _Evaluator({"mine": [-10.0, -4.0, -7.0, -1.0], "oracle": [-8.0, -5.0, -2.0, 0.0]},
                            {"mine": [False, False, True, False],
                             "oracle": [False, False, False, True]}, [2, NEVER, 1, 0])
-    _, _, out = shortfall(evaluator, SimpleNamespace(name="mine"), SimpleNamespace(name="oracle"),
+    _, _, out = shortfall(evaluator, _Switch("mine"), _Switch("oracle"),
                           SimpleNamespace(ages=torch.zeros(3)), None, 0.5)
     s = out["ai_start"]
     assert s.difference.tolist() == [-2.0, 1.0]  # the policy lost 2 on path 0, gained 1 on 1

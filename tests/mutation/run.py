@@ -19,6 +19,7 @@ import argparse
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -161,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     if problems or args.check:
         print("\n".join(problems) or f"{len(mutants)} mutants apply")
         return 1 if problems else 0
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the copy goes on a kill too
     results = run(mutants, args.timeout)
     write_results(results, args.out)
     return 0 if all(r["state"] == "killed" for r in results) else 1
