@@ -1,7 +1,17 @@
 #!/usr/bin/env python
-"""Input-robustness probe of oversight_rl (issue 22): wrong or hostile inputs, classified.
+"""Input-robustness probe of oversight_rl: wrong or hostile inputs, classified.
 
-    nice -n 10 python outputs/reports/input_probe/probe.py --root <checkout> --out <folder>
+    nice -n 10 python tests/input_probe/probe.py --root <checkout> --out <folder> \
+        [--cases issue22|issue32|all] [--only id,id,...]
+
+``--cases`` picks the case list: ``issue22`` (the 202 cases of this file: every command and the
+library as they stood at issue 22) or ``issue32`` (``issue32.py`` beside it: the surfaces added
+since, the calibration and its logs, maps, the SB3 adapter, the CleanRL-style example, compare
+and study on odd folders, library calls with wrong types, the shell's pipes and the progress
+bars). The fixture runs a case needs (a finished evaluation, a training, a solve) are made
+first, only those that the selected cases use. ``tests/input_probe/test_input_probe.py`` runs a
+fast subset with the tests and each full list behind the ``slow`` marker
+(``python -m pytest -m slow tests/input_probe``).
 
 ``--root`` is the checkout whose code is probed (it goes first on PYTHONPATH; its ``conf`` must
 be reachable as ``oversight_rl/conf``); ``--out`` gets ``results.csv`` (one row per case) and
@@ -41,6 +51,14 @@ Classes (the rule, applied in this order):
 * ``unclear``: refused, no traceback, but not ``clear`` (no error line, several, Hydra's
   multi-line text, or the line does not name the setting; also a valid input refused).
 
+Case kinds beyond the commands and library snippets: a case whose ``argv[0]`` ends in ``.py``
+runs that script of the checkout (``examples/cleanrl_ppo.py``) as ``__main__``; a ``shell`` case
+is a ``sh -c`` line run in the checkout with its PYTHONPATH (``--help | head -1``). Two more
+outcomes are read from the output itself: a line of the traceback-free kind that Python prints
+for a closed pipe (``BrokenPipeError``, ``Exception ignored``) makes a valid case ``unclear``, and
+an ``error:`` line written on a progress bar's line (after its ``\\r``, with no newline
+between) makes a refused case ``unclear``.
+
 A case that cannot be expressed on a version (a command, a field or an API it lacks) is run
 as written and gets the class its outcome gives (a missing check: ``silent``; a missing
 command: ``No module named ...``, exit 1: ``unclear``); the CSV's ``note`` says so.
@@ -50,6 +68,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import json
 import os
@@ -85,6 +104,19 @@ SUFFIX = {"evaluate": EV, "train": TR, "solve": SO, "maps": MP}
 TIMEOUTS = {"train": 480, "solve": 300, "bench train": 300, "maps": 180}  # else --timeout
 
 TRACEBACK = "Traceback (most recent call last)"
+BROKEN_PIPE = re.compile(r"BrokenPipeError|Broken pipe|Exception ignored")
+BAR = re.compile(r"\d+%\||it/s|s/it|\d+/\d+ \[")  # a tqdm bar's text
+
+
+def glued_error(text: str) -> bool:
+    """Whether an ``error:`` line shares a progress bar's line: on the terminal, the text
+    between the last newline and ``error:`` (the part after its last carriage return) is a
+    bar's."""
+    for line in text.split("\n"):
+        head, sep, _ = line.partition("error: ")
+        if sep and BAR.search(head.rsplit("\r", 1)[-1]):
+            return True
+    return False
 ERROR_LINE = re.compile(r"^([\w./ -]+: )?error: ")  # ours, or argparse's "<prog>: error: "
 LOG_LINE = re.compile(r"^\[\d{4}-\d\d-\d\d [\d:,]+\]\[[^\]]*\]\[[A-Z]+\] - ")
 HYDRA_MULTILINE = ("HYDRA_FULL_ERROR", "Error executing job", "full_key:", "object_type=",
@@ -95,7 +127,7 @@ HYDRA_MULTILINE = ("HYDRA_FULL_ERROR", "Error executing job", "full_key:", "obje
 @dataclass
 class Case:
     id: str
-    kind: str                      # "cli" or "lib"
+    kind: str                      # "cli", "lib" or "shell"
     names: list[str]               # what a clear message names (any of them)
     argv: list[str] = field(default_factory=list)   # cli: [command, *args] (suffix added)
     code: str = ""                 # lib: a snippet
@@ -109,10 +141,13 @@ class Case:
     cwd: str | None = None         # a working folder of its own (default outputs/ go there)
     note: str = ""
     input: str = ""                # shown in the tables
+    shell: str = ""                # shell: the sh -c line (run in the checkout)
 
     def shown(self) -> str:
         if self.input:
             return self.input
+        if self.kind == "shell":
+            return self.shell
         if self.kind == "cli":
             text = " ".join(self.argv)
             if self.pair:
@@ -785,14 +820,21 @@ class Runner:
         def target():
             import importlib.util
             import runpy
-            module = f"oversight_rl.{command}"
-            if importlib.util.find_spec(module) is None:
-                print(f"{sys.executable}: No module named {module}", file=sys.stderr)
-                return 1
-            spec = importlib.util.find_spec(module)
-            sys.argv = [spec.origin, *args]
+            if command.endswith(".py"):  # a script of the checkout (python <script> <args>)
+                script = Path(os.environ["PYTHONPATH"]) / command
+                sys.argv = [str(script), *args]
+                run = functools.partial(runpy.run_path, str(script), run_name="__main__")
+            else:
+                module = f"oversight_rl.{command}"
+                if importlib.util.find_spec(module) is None:
+                    print(f"{sys.executable}: No module named {module}", file=sys.stderr)
+                    return 1
+                spec = importlib.util.find_spec(module)
+                sys.argv = [spec.origin, *args]
+                run = functools.partial(runpy.run_module, module, run_name="__main__",
+                                        alter_sys=True)
             try:
-                runpy.run_module(module, run_name="__main__", alter_sys=True)
+                run()
                 code = 0
             except SystemExit as err:
                 if err.code is None:
@@ -848,6 +890,8 @@ class Runner:
             pids = [self._fork(self._cli_target(a), o, cwd) for a, o in zip(argvs, outs)]
 
         def poll():
+            if "first_output_s" not in signalled and outs[0].exists() and outs[0].stat().st_size:
+                signalled["first_output_s"] = time.monotonic() - started
             if case.sigterm and not signalled["done"]:
                 run = Path(next(a.split("=", 1)[1] for a in case.argv
                                 if a.startswith("hydra.run.dir=")))
@@ -865,7 +909,26 @@ class Runner:
         texts = [o.read_text(errors="replace") if o.exists() else "" for o in outs]
         return {"rc": rcs[0], "rcs": rcs, "timeout": timed_out, "text": texts[0],
                 "texts": texts, "wall": time.monotonic() - started, "cwd": str(cwd),
-                "signalled": signalled["done"]}
+                "signalled": signalled["done"], "first_output_s": signalled.get("first_output_s")}
+
+    def run_shell(self, case: Case) -> dict:
+        """A ``sh -c`` line in the checkout (its PYTHONPATH), output and errors in one file."""
+        out = self.t / "logs" / f"{case.id}.txt"
+        started = time.monotonic()
+        with open(out, "wb") as f:
+            proc = subprocess.Popen(["sh", "-c", case.shell], stdout=f, stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, cwd=os.environ["PYTHONPATH"],
+                                    start_new_session=True, preexec_fn=_limit_memory)
+            first: dict[str, float] = {}
+
+            def poll():
+                if not first and out.stat().st_size:
+                    first["s"] = time.monotonic() - started
+            (rc,), timed_out = self._wait_procs([proc], case.timeout or self.timeout, poll)
+        text = out.read_text(errors="replace")
+        return {"rc": rc, "rcs": [rc], "timeout": timed_out, "text": text, "texts": [text],
+                "wall": time.monotonic() - started, "cwd": os.environ["PYTHONPATH"],
+                "first_output_s": first.get("s")}
 
     def _wait_procs(self, procs, timeout, poll):
         deadline = time.monotonic() + timeout
@@ -980,6 +1043,12 @@ def classify_cli(case: Case, r: dict, verdict) -> tuple[str, str]:
         return "traceback", f"died of signal {-min(rc for rc in rcs if rc is not None)}"
     if verdict and verdict[0] == "silent":
         return verdict
+    if any(BROKEN_PIPE.search(tx) for tx in texts):
+        return "unclear", "a broken-pipe error line"
+    if any(glued_error(tx) for tx in texts):
+        return "unclear", "the error line is written on a progress bar's line"
+    if verdict and verdict[0] == "unclear":
+        return verdict
     # the output that speaks: of a pair, the refused one
     text = r["text"]
     rc = r["rc"]
@@ -1077,6 +1146,32 @@ def preload() -> None:
             pass
 
 
+DERIVED = {"eval8": ["eval8_again", "truncated_run", "nan_run"],
+           "train": ["train_again", "multi", "multi_truncated", "truncated.pt"]}
+CASE_SETS = ("issue22", "issue32")
+
+
+def case_set(name: str):
+    """The module of a case list: ``make_files``, ``fixture_cases``, ``derive_fixtures``,
+    ``build_cases`` and ``DERIVED`` (the fixture files made from each fixture run)."""
+    if name == "issue22":
+        return sys.modules[__name__]
+    sys.modules.setdefault("probe", sys.modules[__name__])  # issue32 imports this module
+    sys.path.insert(0, str(HERE.parent))
+    import issue32
+    return issue32
+
+
+def needed_fixtures(fixtures: list[Case], cases: list[Case], derived: dict) -> list[Case]:
+    """The fixture runs that ``cases`` use (a path ending in the fixture's name or a file
+    derived from it)."""
+    text = "\n".join(" ".join([*c.argv, *(c.pair or []), *c.snapshot, c.code, c.shell])
+                     for c in cases)
+    return [fc for fc in fixtures
+            if any(re.search(rf"/{re.escape(n)}(?![\w.])", text)
+                   for n in (fc.id[3:], *derived.get(fc.id[3:], [])))]
+
+
 def worker(args) -> None:
     root = Path(args.root).resolve()
     out = Path(args.out).resolve()
@@ -1104,30 +1199,43 @@ def worker(args) -> None:
                             text=True).stdout.strip()
     print(f"probing {root} (commit {commit}); temp {t}", flush=True)
     runner = Runner(t, args.timeout, args.subprocess)
-    make_files(t)
-    for fc in fixture_cases(t):
-        if (t / "fx" / fc.id[3:] / "summary.json").is_file():
-            continue
-        r = runner.run_cli(fc)
-        print(f"fixture {fc.id}: exit {r['rc']} ({r['wall']:.0f} s)", flush=True)
-    derive_fixtures(t)
-    cases = build_cases(t)
+    sets = [case_set(name) for name in (CASE_SETS if args.cases == "all" else [args.cases])]
+    for cs in sets:
+        cs.make_files(t)
+    cases = [c for cs in sets for c in cs.build_cases(t)]
     ids = [c.id for c in cases]
     assert len(ids) == len(set(ids)), "duplicate case ids"
     if args.only:
         wanted = set(args.only.split(","))
+        assert wanted <= set(ids), f"no such case: {sorted(wanted - set(ids))}"
         cases = [c for c in cases if c.id in wanted]
     if args.subprocess:
         cases = [c for c in cases if c.kind == "cli"]
+    derived = {k: v for cs in sets for k, v in cs.DERIVED.items()}
+    for fc in needed_fixtures([f for cs in sets for f in cs.fixture_cases(t)], cases, derived):
+        if fc.kind == "shell":  # a file written by a command line (fc.input)
+            if not Path(fc.input).is_file():
+                r = runner.run_shell(fc)
+                print(f"fixture {fc.id}: exit {r['rc']} ({r['wall']:.0f} s)", flush=True)
+            continue
+        folder = next(a.split("=", 1)[1] for a in fc.argv if a.startswith("hydra.run.dir="))
+        if (Path(folder) / "summary.json").is_file():
+            continue
+        r = runner.run_cli(fc)
+        print(f"fixture {fc.id}: exit {r['rc']} ({r['wall']:.0f} s)", flush=True)
+    for cs in sets:
+        cs.derive_fixtures(t)
     rows = []
     for case in cases:
         for folder in case.snapshot:  # a fresh copy of the fixture run it must leave alone
             dst = Path(folder)
-            src = t / "fx" / dst.name
-            if src.is_dir():
+            src = next((d / dst.name for d in (t / "fx", t / "fx32") if (d / dst.name).is_dir()),
+                       None)
+            if src is not None:
                 shutil.copytree(src, dst, dirs_exist_ok=True)
         before = {f: _sha(Path(f)) for f in case.snapshot}
-        r = runner.run_cli(case) if case.kind == "cli" else runner.run_lib(case)
+        run = {"cli": runner.run_cli, "lib": runner.run_lib, "shell": runner.run_shell}
+        r = run[case.kind](case)
         verdict = None
         for f, files in before.items():
             now = _sha(Path(f)) if Path(f).is_dir() else {}
@@ -1141,7 +1249,7 @@ def worker(args) -> None:
             except Exception as err:  # noqa: BLE001
                 verdict = None
                 r["note_extra"] = f"check failed: {type(err).__name__}: {err}"
-        if case.kind == "cli":
+        if case.kind in ("cli", "shell"):
             cls, why = classify_cli(case, r, verdict)
             if verdict and cls == verdict[0]:
                 why = verdict[1]
@@ -1161,7 +1269,8 @@ def worker(args) -> None:
         extra = r.get("note_extra", "")
         note = "; ".join(x for x in (case.note, why, extra if extra != why else "") if x)
         rows.append({"id": case.id, "kind": case.kind,
-                     "command": case.argv[0] if case.kind == "cli" else "library",
+                     "command": {"cli": (case.argv or [""])[0], "shell": "shell"}.get(
+                         case.kind, "library"),
                      "input": case.shown(), "exit": rc, "message": message[:400],
                      "class": cls, "note": note, "wall_s": f"{r['wall']:.1f}"})
         print(f"{case.id:5s} {cls:13s} {rc!s:6s} {message[:110]}", flush=True)
@@ -1182,7 +1291,7 @@ def write_outputs(out: Path, rows: list[dict], commit: str, root: Path, t: Path)
                         for k, v in row.items()})
     counts = {k: {c: 0 for c in CLASSES} for k in ("cli", "lib", "all")}
     for row in rows:
-        counts[row["kind"]][row["class"]] += 1
+        counts["lib" if row["kind"] == "lib" else "cli"][row["class"]] += 1
         counts["all"][row["class"]] += 1
     lines = [f"# Input probe of {root} (commit {commit})", "",
              "| class | command line | library | all |", "|---|---:|---:|---:|"]
@@ -1199,6 +1308,8 @@ def main() -> None:
     parser.add_argument("--out", required=True, help="folder for results.csv and counts.md")
     parser.add_argument("--timeout", type=float, default=120.0, help="seconds per case")
     parser.add_argument("--only", default=None, help="comma-separated case ids")
+    parser.add_argument("--cases", default="issue22", choices=[*CASE_SETS, "all"],
+                        help="the case list (default issue22)")
     parser.add_argument("--subprocess", action="store_true",
                         help="command-line cases as real python -m processes (slow)")
     parser.add_argument("--keep", action="store_true", help="keep the temp folder")
