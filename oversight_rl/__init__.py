@@ -9,8 +9,15 @@ if "torch" not in _sys.modules:
     # A value the user set wins.
     _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-# imported after the OpenMP setting above (torch reads it once, when it is first imported)
-from oversight_rl.physics.params import ModelParams
-
 __all__ = ["ModelParams"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name: str):
+    """``oversight_rl.ModelParams`` on first use: importing the package loads no PyTorch, so a
+    command can say that it started before its imports (:mod:`oversight_rl.common.console`)."""
+    if name == "ModelParams":
+        from oversight_rl.physics.params import ModelParams
+
+        return ModelParams
+    raise AttributeError(f"module 'oversight_rl' has no attribute {name!r}")

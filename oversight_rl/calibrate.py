@@ -16,6 +16,11 @@ parameter file ``conf/env/calibrated.yaml``, which the other commands take as it
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the imports below, which take seconds
+    from oversight_rl.common.console import starting
+
+    starting("calibrate")
+
 import logging
 from pathlib import Path
 

@@ -12,6 +12,11 @@ wall time); ``.hydra/`` holds the composed config.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the imports below, which take seconds
+    from oversight_rl.common.console import starting
+
+    starting("evaluate")
+
 import logging
 import time
 from pathlib import Path

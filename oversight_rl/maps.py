@@ -24,6 +24,11 @@ The run folder (``outputs/maps/<policy>/<date>``) receives, for the policy and (
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the imports below, which take seconds
+    from oversight_rl.common.console import starting
+
+    starting("maps")
+
 import logging
 import time
 from pathlib import Path

@@ -21,6 +21,11 @@ re-evaluates one with ``python -m oversight_rl.evaluate policy=dgm policy.run_di
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the imports below, which take seconds
+    from oversight_rl.common.console import starting
+
+    starting("solve")
+
 import csv
 import logging
 import time

@@ -14,6 +14,11 @@ errors.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # before the imports below, which take seconds
+    from oversight_rl.common.console import starting
+
+    starting("train")
+
 from oversight_rl.app.command import hydra_command
 from oversight_rl.training.run import train
 

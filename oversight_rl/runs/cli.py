@@ -22,7 +22,11 @@ Hydra's job, so that Hydra never sees these errors) and the ``main`` of ``compar
   refused start leaves no empty folder behind; a failure after it marks the run failed in its
   ``run_info.json``;
 * Ctrl-C exits 130 and SIGTERM 143 with one line (the entry point's own handler, e.g.
-  training's, says where it stopped and how to resume) instead of a traceback.
+  training's, says where it stopped and how to resume) instead of a traceback;
+* the error line is a line of its own: a progress bar still drawn is closed first;
+* a reader that closes the pipe early (``--help | head -1``) ends the command quietly (exit
+  141, as a shell reports a process ended by SIGPIPE), without Python's ``BrokenPipeError``
+  lines.
 
 Hydra's side:
 
@@ -31,7 +35,9 @@ Hydra's side:
   exit 2 like the command's own errors, instead of Hydra's multi-line report (exit 1);
 * :func:`check_hydra_job` refuses what Hydra lets through but nothing would read: a
   ``+key=value`` override of a key that no schema knows, a mandatory value left unset;
-* :func:`one_line` is the message of any error on one line, without Hydra's decoration;
+* :func:`one_line` is the message of any error on one line, without Hydra's decoration (an
+  override that Hydra's lexer cannot read, e.g. a non-ASCII value without quotes, says how to
+  quote it);
 * :class:`Refused` is a refusal from a Hydra callback (which may not raise an ``Exception``).
 
 ``HYDRA_FULL_ERROR=1`` keeps Hydra's behaviour and every traceback.
@@ -39,11 +45,12 @@ Hydra's side:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import logging
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from hydra.errors import HydraException
@@ -68,6 +75,7 @@ log = logging.getLogger(__name__)
 EXIT_INVALID_RUN = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_BROKEN_PIPE = 141
 # set while hydra_errors asks Hydra (through HYDRA_FULL_ERROR=1) to raise its own errors instead
 # of printing them: the user did not ask for tracebacks
 _ONE_LINE = "OVERSIGHT_RL_ONE_LINE_ERRORS"
@@ -118,10 +126,44 @@ def one_line(err: BaseException) -> str:
         text = f"{text}\n{cause}"
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     lines = [ln for ln in lines if not ln.startswith(_NOISE)]
+    if lines and lines[0].startswith(_LEXER):  # "LexerNoViableAltException: key=value" (and ^)
+        override = lines[0].split(": ", 1)[-1]
+        return (f"cannot read the override {override}: {_QUOTE}")
     message = "; ".join(ln.rstrip(";") for ln in lines) or type(err).__name__
     if isinstance(err, OSError) and err.filename and str(err.filename) not in message:
         message = f"{message}: {err.filename}"
     return message
+
+
+_LEXER = ("LexerNoViableAltException", "token recognition error")
+_QUOTE = ("Hydra reads only ASCII letters, digits and a few signs unquoted; quote a value with "
+          "others (é, a full-width digit or comma, a dash for a minus), e.g. "
+          "\"hydra.run.dir='résultats'\" in the shell")
+
+
+def print_error(message: str) -> None:
+    """``error: <message>`` on a line of its own on stderr: a progress bar still drawn is closed
+    first (its line would otherwise continue with the error)."""
+    from tqdm import tqdm
+
+    for bar in list(getattr(tqdm, "_instances", ())):
+        bar.close()
+    sys.stdout.flush()
+    print(f"error: {message}", file=sys.stderr, flush=True)
+
+
+@contextlib.contextmanager
+def reader_may_close() -> Iterator[None]:
+    """A reader that closed stdout's pipe (``--help | head -1``) ends the command with exit 141
+    and no ``BrokenPipeError`` lines (Python prints them when it flushes stdout at exit)."""
+    try:
+        try:
+            yield
+        finally:
+            sys.stdout.flush()
+    except BrokenPipeError:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the flush at exit
+        raise SystemExit(EXIT_BROKEN_PIPE) from None
 
 
 def _override_key_error(err: BaseException) -> str | None:
@@ -152,12 +194,13 @@ def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
         saved = {k: os.environ.get(k) for k in ("HYDRA_FULL_ERROR", _ONE_LINE)}
         os.environ["HYDRA_FULL_ERROR"] = os.environ[_ONE_LINE] = "1"
         try:
-            return main()
+            with reader_may_close():
+                return main()
         except KeyboardInterrupt:
             print("interrupted", file=sys.stderr, flush=True)
             raise SystemExit(EXIT_INTERRUPTED) from None
         except Refused as err:
-            print(f"error: {err}", file=sys.stderr, flush=True)
+            print_error(str(err))
             raise SystemExit(EXIT_BAD_INPUT) from None
         except Exception as err:  # noqa: BLE001 - every error becomes one line
             message = _override_key_error(err) or one_line(err)
@@ -166,8 +209,7 @@ def hydra_errors(main: Callable[..., Any]) -> Callable[..., Any]:
                            "hydra.run.dir (or run the command from a writable folder)")
             if any(a in ("-m", "--multirun") for a in sys.argv[1:]):
                 message = f"a job of the multirun failed (the others ran): {message}"
-            sys.stdout.flush()
-            print(f"error: {message}", file=sys.stderr, flush=True)
+            print_error(message)
             code = EXIT_INVALID_RUN if isinstance(err, InvalidRunError) else EXIT_BAD_INPUT
             raise SystemExit(code) from None
         finally:
@@ -259,8 +301,7 @@ def _fail(err: BaseException, code: int) -> None:
         message = f"{message}: {err.filename}"
     if not folder.remove_startup_leftovers():
         _log_to_files(logging.ERROR, message)
-    sys.stdout.flush()
-    print(f"error: {message}", file=sys.stderr, flush=True)
+    print_error(message)
     raise SystemExit(code)
 
 
@@ -287,7 +328,7 @@ def entry_point(func: Callable[..., Any]) -> Callable[..., Any]:
         folder.reset_announcement()
         git_commit()  # the source at the command's start is what run_info records
         hydra_task = bool(args) and isinstance(args[0], DictConfig)
-        with job.running(hydra_task):  # the job's settings, for this call only
+        with reader_may_close(), job.running(hydra_task):  # the job's settings, for this call
             return _run(func, hydra_task, args, kwargs)
 
     return wrapper

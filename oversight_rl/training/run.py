@@ -65,6 +65,8 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
     run_dir.mkdir(parents=True, exist_ok=True)
     OmegaConf.save(cfg, run_dir / "config.yaml", resolve=True)
     resume_step = checkpoint["loop"]["transitions"] if checkpoint is not None else None
+    log.info("train %s: building the simulator, the learner and its collector (the "
+             "recommender solved or loaded)", settings.algo.label)
     trainer, spec = build(cfg, settings, run_dir, resume_step)
     if checkpoint is not None:
         trainer.restore(checkpoint)

@@ -540,8 +540,8 @@ def build_cases(t: Path) -> list[Case]:
              "simulate_log('baseline', Schedule(), streams=4, seed=0)", ["params"], ""),
             ], start=1):
         lib(f"ty{i:02d}", CAL + call, names, note=note)
-    EVL = ("from oversight_rl.analysis import Evaluator, PureAIPolicy\n"
-           "from oversight_rl.analysis.baselines import ConstantPolicy\n"
+    EVL = ("from oversight_rl.evaluation import Evaluator, PureAIPolicy\n"
+           "from oversight_rl.evaluation.baselines import ConstantPolicy\n"
            "from oversight_rl.envs import EnvSpec\n")
     E = EVL + "e = Evaluator(EnvSpec(ModelParams(horizon=0.5)), paths=8, progress=False)\n"
     for i, (call, names, note) in enumerate([
@@ -570,7 +570,7 @@ def build_cases(t: Path) -> list[Case]:
             ("from oversight_rl.analysis.maps import MapConfig\nMapConfig(loads='8')",
              ["maps.loads"], ""),
             ("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
-             "from oversight_rl.analysis import PureAIPolicy\nfrom oversight_rl.envs import EnvSpec\n"
+             "from oversight_rl.evaluation import PureAIPolicy\nfrom oversight_rl.envs import EnvSpec\n"
              "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))",
              ["instance"], "a policy class, not an instance"),
             ], start=20):
@@ -614,9 +614,9 @@ def build_cases(t: Path) -> list[Case]:
     cli("pg02", ["evaluate", "policy._target_=probe_policies.FailingPolicy",
                  "eval.progress=false", "eval.paths=8", rd("pg02")], ["FailingPolicy"],
         suffix=False, note="the same without the bar")
-    sh("ts01", f"{PY} -m oversight_rl.train experiment=smoke collector.total_transitions=512 "
-       f"collector.envs=8 eval.paths=8 eval.dev_paths=4 eval.dev_interval=256 "
-       f"algo.minibatch_size=64 report.path_candidates=2 threads=1 {rd('ts01')}", [],
-       valid=True, check=check_first_output, timeout=600,
-       note="what train prints in its first seconds")
+    train = (f"{PY} -m oversight_rl.train experiment=smoke collector.total_transitions=512 "
+             f"collector.envs=8 eval.paths=8 eval.dev_paths=4 eval.dev_interval=256 "
+             f"algo.minibatch_size=64 report.path_candidates=2 threads=1 {rd('ts01')}")
+    sh("ts01", f"script -qfec '{train}' /dev/null", [], valid=True, check=check_first_output,
+       timeout=600, note="what train prints in its first seconds, on a terminal (script)")
     return cases

@@ -1139,7 +1139,8 @@ def preload() -> None:
                  "matplotlib.pyplot", "oversight_rl.app.store", "oversight_rl.runs.cli",
                  "oversight_rl.physics", "oversight_rl.envs", "oversight_rl.analysis",
                  "oversight_rl.training", "oversight_rl.dgm", "oversight_rl.algorithms",
-                 "oversight_rl.runs", "oversight_rl.calibration", "oversight_rl.runs.cli"):
+                 "oversight_rl.runs", "oversight_rl.calibration", "oversight_rl.evaluation",
+                 "oversight_rl.common"):
         try:
             __import__(name)
         except Exception:  # noqa: BLE001 - absent in this version

@@ -3,7 +3,7 @@ the probe's folder is on the path of every case it forks)."""
 
 from __future__ import annotations
 
-from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.evaluation.baselines import PureAIPolicy
 
 
 class FailingPolicy(PureAIPolicy):
