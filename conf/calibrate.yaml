@@ -1,10 +1,12 @@
 # python -m oversight_rl.calibrate data=<incident log.csv> [env.params.ai_effort=0.01] [calibration.level=0.9]
+# python -m oversight_rl.calibrate example=incidents.csv   (writes the example log)
 defaults:
   - env: baseline
   - calibration: default
   - _self_
 
-data: ???        # the incident log (CSV; docs/calibration.md)
+data: null       # the incident log (CSV; docs/calibration.md)
+example: null    # a path: write the package's example log there and exit (no fit)
 threads: 1       # torch intra-op threads: an integer, auto (every usable core) or null
 
 hydra:

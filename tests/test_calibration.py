@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
+import math
 import os
 import subprocess
 import sys
@@ -17,19 +19,44 @@ import pytest
 import torch
 import yaml
 
+from oversight_rl.calibration import fit as fit_module
 from oversight_rl.calibration.bootstrap import Process, studentized_interval
-from oversight_rl.calibration.fit import CalibrationConfig, calibrate
+from oversight_rl.calibration.fit import (
+    BOUNDS,
+    BOX,
+    CalibrationConfig,
+    Interval,
+    _branching_messages,
+    calibrate,
+    start_point,
+)
 from oversight_rl.calibration.goodness import time_rescaling
 from oversight_rl.calibration.history import histories
-from oversight_rl.calibration.likelihood import PARAMETERS, LogLikelihood, MixtureKernel
+from oversight_rl.calibration.likelihood import (
+    PARAMETERS,
+    LogLikelihood,
+    MixtureKernel,
+    branching_ratios,
+    from_vector,
+    model_of,
+    to_vector,
+    unpack,
+)
 from oversight_rl.calibration.log import IncidentLog, LogFormatError, Stream, read_log, write_log
-from oversight_rl.calibration.report import table
-from oversight_rl.calibration.simulate import Schedule, simulate_log
+from oversight_rl.calibration.report import PARAMS_FILE, json_numbers, summary, table, write_run
+from oversight_rl.calibration.simulate import (
+    EXAMPLE,
+    EXAMPLE_SEED,
+    EXAMPLE_STREAMS,
+    Schedule,
+    simulate_log,
+)
 from oversight_rl.physics import AI, HUMAN, ModelParams
 from oversight_rl.physics.kernel import fit_kernel, fit_shape
+from oversight_rl.run_folder import read_summary, write_json
 
 PARAMS = ModelParams()
-TRUE = np.array([getattr(PARAMS, name) for name in PARAMETERS])
+TRUE = to_vector(PARAMS)
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 ENV.pop("HYDRA_FULL_ERROR", None)
 
@@ -113,8 +140,7 @@ def test_a_simulated_log_gives_back_its_parameters_within_their_standard_errors(
     # the kernel shape alone is weakly identified at this size (rho and beta lie on a curved
     # ridge): its Wald z is no test; the mixture's branching ratio, which A and the shape
     # make, is well identified
-    truth = PARAMS.excitation_radius * float(np.sum(fit_kernel(PARAMS).weights
-                                                    / PARAMS.filter_rates))
+    truth = branching_ratios(PARAMS)["mixture"]
     ratio = fit.branching["mixture"]
     assert abs(ratio.value - truth) < 3.5 * ratio.se, (ratio, truth)
     assert all(g["p_value"] > 0.001 for g in fit.goodness.values()), fit.goodness
@@ -147,9 +173,7 @@ def test_the_discretised_bootstrap_simulator_is_the_simulators_process():
     log = Process.of(params).simulate_log(record, np.random.default_rng(5), microstep=0.01)
     ll = LogLikelihood(histories(log, params.filter_rates, params.ai_effort, 0.01),
                        MixtureKernel(params))
-    truth = torch.tensor([getattr(params, n) for n in PARAMETERS[:2]]
-                         + list(params.excitation_matrix.ravel())
-                         + [params.kernel_rho, params.kernel_beta], dtype=torch.float64)
+    truth = torch.tensor(to_vector(params), dtype=torch.float64)
     with torch.no_grad():
         residual = np.array([np.bincount(s.types, minlength=2) for s in log.streams]) - \
             ll.compensators_at_ends(truth).numpy()
@@ -284,3 +308,234 @@ def test_the_parameter_file_goes_into_evaluate_as_it_is(tmp_path):
     assert {name: used[name] for name in PARAMETERS} == fitted
     assert used["excitation_scale"] == 1.0  # the fitted A is the excitation itself
     assert json.loads((tmp_path / "eval" / "summary.json").read_text())["status"]["valid"]
+
+
+# ------------------------------------------------------------------ the parameter vector
+def test_the_parameter_vector_is_named_in_one_place():
+    p = ModelParams(excitation_scale=1.5, excitation_sa=0.2, kernel_rho=3.0)
+    x = to_vector(p)
+    values = from_vector(x)
+    assert list(values) == list(PARAMETERS)
+    assert values["excitation_sa"] == pytest.approx(0.3)  # the scaled matrix: 1.5 x 0.2
+    assert values["excitation_as"] == pytest.approx(0.15) and values["kernel_rho"] == 3.0
+    mu, a, rho, beta = unpack(torch.tensor(x))
+    np.testing.assert_allclose(a.numpy(), p.excitation_matrix)
+    np.testing.assert_allclose(mu.numpy(), p.baseline)
+    assert (float(rho), float(beta)) == (p.kernel_rho, p.kernel_beta)
+    back = model_of(ModelParams(), x)  # excitation_scale 1: the vector's matrix itself
+    np.testing.assert_allclose(back.excitation_matrix, p.excitation_matrix)
+    np.testing.assert_array_equal(to_vector(back), x)
+    np.testing.assert_array_equal(to_vector(values), x)
+    with pytest.raises(ValueError, match="to_vector: values lack kernel_beta"):
+        to_vector({k: v for k, v in values.items() if k != "kernel_beta"})
+    with pytest.raises(ValueError, match="from_vector: a vector of 7 values; allowed: 8"):
+        from_vector(x[:7])
+    assert [BOUNDS[name] for name in PARAMETERS] == BOX
+
+
+def test_the_hessian_is_computed_once_per_optimiser_run(monkeypatch):
+    calls = {"hessian": 0, "run": 0}
+    hessian, run = torch.autograd.functional.hessian, fit_module.Maximiser.run
+
+    def counted_hessian(*args, **kwargs):
+        calls["hessian"] += 1
+        return hessian(*args, **kwargs)
+
+    def counted_run(self, *args, **kwargs):
+        calls["run"] += 1
+        return run(self, *args, **kwargs)
+
+    monkeypatch.setattr(torch.autograd.functional, "hessian", counted_hessian)
+    monkeypatch.setattr(fit_module.Maximiser, "run", counted_run)
+    fit = calibrate(_model_log(40, seed=3), PARAMS, CalibrationConfig(profile=[]))
+    assert fit.converged and calls["run"] in (1, 2) and calls["hessian"] == calls["run"], calls
+
+
+# ------------------------------------------------------------------ refusals
+def _model_log(streams: int, seed: int, effort: float | None = None) -> IncidentLog:
+    """The continuous-time model's incidents at the baseline on a random record (with
+    ``effort``: every piece under the Human at that effort)."""
+    record = _random_log(seed, streams)
+    if effort is not None:
+        record = IncidentLog(tuple(dataclasses.replace(
+            s, regimes=np.full(len(s.starts), HUMAN), efforts=np.full(len(s.starts), effort))
+            for s in record.streams))
+    return Process.of(PARAMS).simulate_log(record, np.random.default_rng(seed))
+
+
+def test_a_microstep_that_is_not_the_simulators_is_refused():
+    with pytest.raises(ValueError) as err:
+        calibrate(_model_log(5, seed=1), PARAMS, CalibrationConfig(microstep=0.03))
+    assert str(err.value) == ("calibration.microstep: 0.03 is not the simulator's microstep "
+                              "(env.params.microstep=0.01); allowed: null (continuous time, "
+                              "for a real log) or 0.01 (the exact likelihood of the "
+                              "simulator's logs)")
+
+
+def test_a_log_that_cannot_identify_a_parameter_says_which_and_keeps_its_start():
+    # effort 1 throughout damps every excitation: A and the kernel shape do not act
+    log = _model_log(60, seed=2, effort=1.0)
+    fit = calibrate(log, PARAMS, CalibrationConfig(profile=["kernel_rho"]))
+    flat = ["excitation_ss", "excitation_sa", "excitation_as", "excitation_aa", "kernel_rho",
+            "kernel_beta"]
+    assert fit.unidentified == flat and fit.converged
+    start = dict(zip(PARAMETERS, start_point(log, PARAMS)))
+    for name in flat:
+        e = fit.estimates[name]
+        assert e.value == start[name] and np.isnan(e.se) and np.isnan(e.profile_low), e
+    for name in ("baseline_state", "baseline_action"):  # the baselines are the rates
+        assert np.isfinite(fit.estimates[name].se)
+        i = PARAMETERS.index(name)
+        assert fit.estimates[name].value == pytest.approx(log.counts()[i] / log.observed_time(),
+                                                          rel=1e-5)
+    assert len(fit.unreliable) == 1 and fit.unreliable[0].startswith(
+        "the log does not identify excitation_ss, excitation_sa, excitation_as, excitation_aa, "
+        "kernel_rho, kernel_beta: the likelihood does not depend on them")
+    assert fit.unreliable[0] in fit.warnings and np.isnan(fit.branching["mixture"].se)
+    assert "(not identified: the optimiser's start)" in table(fit)
+    # one incident type only: the other type's excitation (A's column) does not act
+    only_s = IncidentLog(tuple(dataclasses.replace(s, times=s.times[s.types == 0],
+                                                   types=s.types[s.types == 0],
+                                                   marks=s.marks[s.types == 0])
+                               for s in _model_log(60, seed=3).streams))
+    fit = calibrate(only_s, PARAMS, CalibrationConfig(profile=[]))
+    assert fit.unidentified == ["excitation_sa", "excitation_aa"], fit.unidentified
+    assert {"baseline_action", "excitation_as"} <= set(fit.at_bound)
+    assert fit.unreliable
+
+
+def test_a_model_log_is_identified_and_reliable():
+    fit = calibrate(_model_log(60, seed=4), PARAMS, CalibrationConfig(profile=[]))
+    assert fit.unidentified == [] and fit.unreliable == [] and fit.converged
+
+
+def test_an_unreliable_fit_writes_its_parameter_file_only_on_request(tmp_path):
+    fit = calibrate(_model_log(40, seed=5), PARAMS, CalibrationConfig(profile=[],
+                                                                       max_iterations=1))
+    assert not fit.converged and fit.unreliable[0].startswith("the optimiser did not converge")
+    assert fit.params is not None  # a model, but not the maximum
+    written = write_run(tmp_path / "a", fit, "log.csv")
+    assert not (tmp_path / "a" / PARAMS_FILE).exists() and len(written) == 3
+    write_run(tmp_path / "b", fit, "log.csv", write_unreliable=True)
+    header = (tmp_path / "b" / PARAMS_FILE).read_text().split("defaults:")[0]
+    assert "# UNRELIABLE, written on request (calibration.write_unreliable=true):" in header
+    assert f"#   {fit.unreliable[0]}" in header
+
+
+def test_the_command_refuses_a_bad_microstep_and_an_unconverged_fit(tmp_path):
+    write_log(tmp_path / "log.csv", _model_log(40, seed=6))
+    done = _run(["oversight_rl.calibrate", "data=log.csv", "calibration.microstep=0.03"],
+                tmp_path)
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [
+        ("error: calibration.microstep: 0.03 is not the simulator's microstep "
+         "(env.params.microstep=0.01); allowed: null (continuous time, for a real log) or 0.01 "
+         "(the exact likelihood of the simulator's logs)")], done.stderr
+    assert not (tmp_path / "outputs").exists()
+    run = tmp_path / "cal"
+    done = _run(["oversight_rl.calibrate", "data=log.csv", "calibration.profile=[]",
+                 "calibration.max_iterations=1", f"hydra.run.dir={run}"], tmp_path)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1 and len(lines) == 1, done.stderr
+    assert lines[0].startswith("error: no parameter file: the optimiser did not converge "
+                               "(STOP: TOTAL NO. OF ITERATIONS REACHED LIMIT"), lines
+    assert lines[0].endswith("calibration.write_unreliable=true writes the file with these "
+                             "reasons in its header)"), lines
+    assert not (run / PARAMS_FILE).exists() and (run / "table.md").is_file()
+    assert "python -m oversight_rl.train" not in done.stdout
+    assert json.loads((run / "summary.json").read_text())["status"]["valid"] is False
+
+
+# ------------------------------------------------------------------ a newcomer's first run
+def test_the_example_log_is_the_simulators_baseline_log(tmp_path):
+    log, invalid = simulate_log(PARAMS, Schedule(), EXAMPLE_STREAMS, EXAMPLE_SEED)
+    assert invalid == 0
+    assert write_log(tmp_path / "again.csv", log).read_text() == EXAMPLE.read_text()
+
+
+def test_the_docs_first_calibration_runs_as_written(tmp_path):
+    docs = (Path(__file__).parents[1] / "docs" / "calibration.md").read_text()
+    first = docs.split("```bash\n")[1].split("```")[0]
+    commands = [line.split("#")[0].split() for line in first.splitlines()
+                if line.startswith("python -m oversight_rl.calibrate")]
+    assert [c[3] for c in commands] == ["example=incidents.csv", "data=incidents.csv"]
+    for command in commands:
+        done = _run(command[2:], tmp_path)
+        assert done.returncode == 0, done.stderr[-2000:]
+    (run,) = (tmp_path / "outputs" / "calibrate").iterdir()
+    assert (run / PARAMS_FILE).is_file()
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"]["valid"] and summary["warnings"] == []
+    assert f"--config-dir {run / 'conf'} env=calibrated" in done.stdout
+
+
+def test_a_log_in_seconds_with_its_time_unit_gives_the_same_estimates():
+    log = _model_log(60, seed=7)
+    seconds = IncidentLog(tuple(dataclasses.replace(
+        s, horizon=s.horizon * 3600, times=s.times * 3600, starts=s.starts * 3600)
+        for s in log.streams))
+    hours = calibrate(log, PARAMS, CalibrationConfig(profile=[]))
+    rescaled = calibrate(seconds, PARAMS, CalibrationConfig(profile=[], time_unit=1 / 3600))
+    np.testing.assert_allclose(rescaled.vector(), hours.vector(), rtol=1e-5)
+    assert rescaled.observed_time == pytest.approx(hours.observed_time)
+    # read as model units, the same incidents are another process: lags of thousands of units
+    unscaled = calibrate(seconds, PARAMS, CalibrationConfig(profile=[]))
+    assert np.abs(unscaled.vector() / hours.vector() - 1).max() > 0.5
+
+
+# ------------------------------------------------------------------ warnings and numbers
+def test_warnings_are_for_the_mixture_and_the_power_law_tail_is_a_note():
+    def messages(mixture, power):
+        return _branching_messages({"mixture": Interval(*mixture), "power_law": Interval(*power)},
+                                   0.9)
+
+    warnings, notes = messages((0.4, 0.05, 0.33, 0.49), (0.8, 0.2, 0.57, 1.13))
+    assert warnings == [] and notes[0].startswith("the 90% interval of the power law's branching "
+                                                  "ratio reaches 1 ([0.57, 1.13])")
+    warnings, notes = messages((0.4, 0.05, 0.33, 0.49), (1.2, 0.2, 0.86, 1.67))
+    assert warnings == [] and "allow_explosive: true" in notes[0]
+    warnings, notes = messages((0.8, 0.15, 0.62, 1.03), (0.9, 0.2, 0.66, 1.25))
+    assert warnings[0].startswith("the 90% interval of the branching ratio reaches 1")
+    warnings, notes = messages((1.1, 0.1, 0.95, 1.3), (1.2, 0.2, 0.86, 1.67))
+    assert "the fitted process is explosive" in warnings[0] and notes == []
+
+
+def test_the_branching_intervals_are_on_the_log_scale():
+    fit = calibrate(_model_log(40, seed=8), PARAMS, CalibrationConfig(profile=[]))
+    for b in fit.branching.values():
+        assert b.low > 0 and b.low * b.high == pytest.approx(b.value ** 2)
+        assert math.log(b.high / b.value) == pytest.approx(1.6448536 * b.se / b.value)
+
+
+def test_summary_json_keeps_infinite_and_missing_apart(tmp_path):
+    fit = calibrate(_model_log(40, seed=9), PARAMS, CalibrationConfig(profile=[]))
+    fit.estimates["kernel_beta"] = dataclasses.replace(fit.estimates["kernel_beta"],
+                                                       profile_high=math.inf, se=math.nan)
+    fit.branching["power_law"] = Interval(math.inf, math.nan, math.nan, math.nan)
+    write_json(tmp_path / "summary.json", summary(fit))
+    back = json.loads((tmp_path / "summary.json").read_text())
+    beta = back["estimates"]["kernel_beta"]
+    assert (beta["profile_high"], beta["se"]) == ("inf", "nan")
+    assert back["branching_ratio"]["power_law"]["value"] == "inf"
+    assert json_numbers([-math.inf, 1.5, None]) == ["-inf", 1.5, None]
+    for name, e in fit.estimates.items():  # float reads every number back
+        for key, value in e.as_dict().items():
+            got = float(back["estimates"][name][key])
+            assert got == value or (math.isnan(got) and math.isnan(value)), (name, key)
+    # the evaluation summaries' reader still refuses a non-finite statistic
+    (tmp_path / "summary.json").write_text('{"status": {"valid": true}, "a": {"mean": NaN}}')
+    with pytest.raises(ValueError, match="a.mean is not a finite number"):
+        read_summary(tmp_path)
+
+
+def test_the_fit_says_what_it_is_doing(caplog, monkeypatch):
+    monkeypatch.setattr(fit_module, "PROGRESS_SECONDS", 0.0)
+    with caplog.at_level(logging.INFO, logger="oversight_rl.calibration.fit"):
+        calibrate(_model_log(20, seed=10), PARAMS, CalibrationConfig(profile=["kernel_beta"],
+                                                                     bootstrap=2))
+    said = [r.getMessage() for r in caplog.records]
+    for start in ("the log's histories (one pass over its 20 streams)",
+                  "maximising the likelihood over 8 parameters", "1 optimiser iterations so far",
+                  "stopped after", "profile-likelihood interval of kernel_beta",
+                  "time-rescaling check", "bootstrap log 1 of 2", "bootstrap log 2 of 2"):
+        assert any(m.strip().startswith(start) for m in said), (start, said)
+    assert said[0].startswith("the log's histories")

@@ -2,13 +2,16 @@
 the estimate (scipy's bounded quasi-Newton L-BFGS-B on the exact float64 likelihood and its
 autograd gradient), standard errors from the observed information (the autograd Hessian), Wald
 intervals, profile-likelihood intervals for the parameters asked for (the kernel shape by
-default), the branching ratio with a delta-method interval, and the time-rescaling check."""
+default), the branching ratios with delta-method intervals on the log scale, and the
+time-rescaling check; what the log does not identify, and whether the fit converged."""
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,29 +25,35 @@ from oversight_rl.calibration.bootstrap import (
     studentized_interval,
 )
 from oversight_rl.calibration.goodness import time_rescaling
-from oversight_rl.calibration.history import histories
 from oversight_rl.calibration.likelihood import (
     PARAMETERS,
     LogLikelihood,
-    MixtureKernel,
+    from_vector,
+    model_of,
+    to_vector,
     unpack,
 )
 from oversight_rl.calibration.log import IncidentLog
 from oversight_rl.calibration.profile import profile_interval
 from oversight_rl.checks import SEED_MAX, check_range
-from oversight_rl.physics.kernel import fit_shape
 from oversight_rl.physics.params import ModelParams
+
+logger = logging.getLogger(__name__)
 
 # the optimiser's box: mu > 0 (an incident needs a positive intensity), A >= 0, and a kernel
 # shape wide enough for any log the mixture's rates (0.25 to 5) can tell apart; a short log
 # can prefer the power law's exponential limit (rho -> 0, beta -> inf, rho beta fixed), which
 # the estimate then approaches on beta's upper bound
-BOUNDS = ((1e-9, None), (1e-9, None), (0.0, None), (0.0, None), (0.0, None), (0.0, None),
-          (1e-3, 1e2), (0.05, 50.0))
+BOUNDS = {"baseline_state": (1e-9, None), "baseline_action": (1e-9, None),
+          "excitation_ss": (0.0, None), "excitation_sa": (0.0, None),
+          "excitation_as": (0.0, None), "excitation_aa": (0.0, None),
+          "kernel_rho": (1e-3, 1e2), "kernel_beta": (0.05, 50.0)}
+BOX = [BOUNDS[name] for name in PARAMETERS]  # in the order of the parameter vector
 # converged when the Newton step from the estimate would gain less than this much
 # log-likelihood (the estimate within 0.14 standard errors of the maximum along the worst
 # direction; the refit's kinks keep the gradient from vanishing exactly)
 NEWTON_GAIN = 0.01
+PROGRESS_SECONDS = 5.0  # between the optimiser's progress lines
 
 
 @dataclass
@@ -58,10 +67,16 @@ class CalibrationConfig:
         microstep: None for the continuous-time likelihood (a real log); the simulator's
             microstep (``env.params.microstep``) for the exact likelihood of the simulator's
             discretisation, whose intensity is frozen on each microstep (logs it simulated).
+        time_unit: the log's time unit in the model's (the kernel's filter rates and fit grid
+            are in model units): a log's times and horizons are multiplied by it, e.g.
+            ``1/3600`` for a log in seconds when a model unit is an hour.
         max_iterations: the optimiser's iteration limit.
         bootstrap: logs simulated at the estimate for the KS check's bootstrap p-values and
             the bootstrap-t intervals (0: none; each is one more fit, without profiles).
         bootstrap_seed: the seed of those simulations.
+        write_unreliable: write the parameter file even when the fit did not converge or
+            the log does not identify every parameter (the reasons go in its header); by
+            default the command then writes no parameter file and exits 1.
     """
 
     level: float = 0.9
@@ -70,18 +85,34 @@ class CalibrationConfig:
     max_iterations: int = 2000
     bootstrap: int = 0
     bootstrap_seed: int = 0
+    time_unit: float = 1.0
+    write_unreliable: bool = False
 
     def __post_init__(self) -> None:
         check_range("calibration.level", self.level, 0.0, 1.0, low_open=True, high_open=True)
         check_range("calibration.max_iterations", self.max_iterations, 1, integer=True)
         if self.microstep is not None:
             check_range("calibration.microstep", self.microstep, 0.0, low_open=True)
+        check_range("calibration.time_unit", self.time_unit, 0.0, low_open=True)
+        if not isinstance(self.write_unreliable, bool):
+            raise TypeError(f"calibration.write_unreliable: {self.write_unreliable!r}; allowed: "
+                            "true or false")
         check_range("calibration.bootstrap", self.bootstrap, 0, integer=True)
         check_range("calibration.bootstrap_seed", self.bootstrap_seed, 0, SEED_MAX, integer=True)
         for name in self.profile:
             if name not in PARAMETERS:
                 raise ValueError(f"calibration.profile: {name!r} is not an estimated "
                                  f"parameter; allowed: {', '.join(PARAMETERS)}")
+
+    def check_model(self, base: ModelParams) -> None:
+        """Refuse a ``microstep`` that is not ``base``'s (the simulator's discretisation is the
+        only one the microstep likelihood describes)."""
+        if self.microstep is not None and not math.isclose(self.microstep, base.microstep,
+                                                           rel_tol=1e-9):
+            raise ValueError(f"calibration.microstep: {self.microstep!r} is not the simulator's "
+                             f"microstep (env.params.microstep={base.microstep!r}); allowed: "
+                             f"null (continuous time, for a real log) or {base.microstep!r} "
+                             "(the exact likelihood of the simulator's logs)")
 
 
 @dataclass
@@ -111,6 +142,8 @@ class Calibration:
         estimates: each parameter (by its ``ModelParams`` field) with its intervals.
         at_bound: the parameters the estimate put on their bound (no Wald interval: the
             observed information does not apply there).
+        unidentified: the parameters the log does not identify (the likelihood does not depend
+            on them near the estimate: their values are the optimiser's starting point).
         covariance: the inverse observed information ``[8, 8]`` (NaN rows at a bound).
         branching: the branching ratio as ``ModelParams`` computes it (spectral radius of
             ``A`` times the power law's integral ``1 / (rho (beta - 1))``) and of the fitted
@@ -118,11 +151,18 @@ class Calibration:
         goodness: per type (``state``, ``action``) the time-rescaling KS statistic, p-value and
             number of gaps; ``rescaled`` the uniformised gaps.
         params: ``base`` with the fitted parameters (None if they are explosive).
-        warnings: what the user must know (an interval reaching 1, a bound, no convergence).
+        warnings: what needs the user's attention: the reasons the estimates are no model
+            (``unreliable``), an explosive fitted mixture, or a branching-ratio interval of
+            the mixture (what the simulator runs) that reaches 1.
+        unreliable: why the estimates are not a model to train on (no convergence, a
+            parameter the log does not identify); empty for a usable fit.
+        notes: what the table adds for the reader (a parameter at its bound, the power law's
+            tail beyond the log's lags).
     """
 
     estimates: dict[str, Interval]
     at_bound: list[str]
+    unidentified: list[str]
     covariance: np.ndarray
     branching: dict[str, Interval]
     goodness: dict[str, dict]
@@ -138,18 +178,22 @@ class Calibration:
     iterations: int
     params: ModelParams | None
     warnings: list[str]
+    unreliable: list[str]
+    notes: list[str]
 
     def vector(self) -> np.ndarray:
-        """The estimate in the order of :data:`~oversight_rl.calibration.likelihood.PARAMETERS`."""
-        return np.array([self.estimates[p].value for p in PARAMETERS])
+        """The estimate as a parameter vector (:func:`~.likelihood.to_vector`)."""
+        return to_vector({name: e.value for name, e in self.estimates.items()})
 
 
 def start_point(log: IncidentLog, base: ModelParams) -> np.ndarray:
     """Where the optimiser starts: half the mean rate of each type as its baseline, a weak
     excitation (0.2 on the diagonal, 0.05 off it) and ``base``'s kernel shape."""
     rate = np.maximum(log.counts() / log.observed_time(), 1e-3)
-    return np.array([0.5 * rate[0], 0.5 * rate[1], 0.2, 0.05, 0.05, 0.2,
-                     base.kernel_rho, base.kernel_beta])
+    return to_vector({"baseline_state": 0.5 * rate[0], "baseline_action": 0.5 * rate[1],
+                      "excitation_ss": 0.2, "excitation_sa": 0.05, "excitation_as": 0.05,
+                      "excitation_aa": 0.2, "kernel_rho": base.kernel_rho,
+                      "kernel_beta": base.kernel_beta})
 
 
 def spectral_radius(a: torch.Tensor) -> torch.Tensor:
@@ -159,11 +203,14 @@ def spectral_radius(a: torch.Tensor) -> torch.Tensor:
 
 
 class Maximiser:
-    """L-BFGS-B on ``-log L / n`` with the autograd gradient, under any bounds."""
+    """L-BFGS-B on ``-log L / n`` with the autograd gradient, under any bounds; ``progress``
+    receives ``(iteration, log L)`` after each iteration of :meth:`run`."""
 
-    def __init__(self, ll: LogLikelihood, max_iterations: int) -> None:
-        self.ll, self.max_iterations = ll, max_iterations
+    def __init__(self, ll: LogLikelihood, max_iterations: int,
+                 progress: Callable[[int, float], None] | None = None) -> None:
+        self.ll, self.max_iterations, self.progress = ll, max_iterations, progress
         self.scale = max(len(ll.hist.times), 1)
+        self.iterations = 0  # over every run
 
     def objective(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         theta = torch.tensor(x, dtype=torch.float64, requires_grad=True)
@@ -174,9 +221,14 @@ class Maximiser:
         return value.item(), grad.numpy()
 
     def run(self, start: np.ndarray, bounds, ftol: float = 1e-14) -> optimize.OptimizeResult:
+        def step(intermediate_result: optimize.OptimizeResult) -> None:  # scipy's name
+            self.iterations += 1
+            self.progress(self.iterations, -intermediate_result.fun * self.scale)
+
         return optimize.minimize(self.objective, start, jac=True, method="L-BFGS-B",
-                                 bounds=bounds, options={"maxiter": self.max_iterations,
-                                                         "ftol": ftol, "gtol": 1e-9})
+                                 bounds=bounds, callback=step if self.progress else None,
+                                 options={"maxiter": self.max_iterations, "ftol": ftol,
+                                          "gtol": 1e-9})
 
     def __call__(self, start: np.ndarray, bounds) -> tuple[float, np.ndarray]:
         """``(max log L, argmax)`` under ``bounds`` (the profile's constrained fits, to
@@ -185,151 +237,226 @@ class Maximiser:
         return -result.fun * self.scale, result.x
 
 
+class _Progress:
+    """What the fit is doing, logged at once for each stage and every few seconds within the
+    optimiser (silent for the bootstrap's refits)."""
+
+    def __init__(self, say: Callable[..., None] | None) -> None:
+        self.say, self.last = say, time.perf_counter()
+
+    def stage(self, message: str, *args) -> None:
+        if self.say:
+            self.say(message, *args)
+            self.last = time.perf_counter()
+
+    def iteration(self, k: int, value: float) -> None:
+        if self.say and time.perf_counter() - self.last >= PROGRESS_SECONDS:
+            self.stage("  %d optimiser iterations so far (log-likelihood of the current fit "
+                       "%.6g)", k, value)
+
+    def callback(self) -> Callable[[int, float], None] | None:
+        return self.iteration if self.say else None
+
+
 def calibrate(log: IncidentLog, base: ModelParams | None = None,
               config: CalibrationConfig | None = None) -> Calibration:
     """The maximum-likelihood calibration of ``log``.
 
     Args:
-        log: the incident log.
+        log: the incident log (in the unit ``config.time_unit``).
         base: the model whose fit grid, filter rates and AI-regime effort the likelihood uses,
             and whose other parameters the fitted ``params`` keep (the baseline if None).
-        config: level, profiled parameters and iteration limit.
+        config: level, profiled parameters, iteration limit, time unit.
+
+    Raises:
+        ValueError: for a ``config.microstep`` that is not ``base``'s.
 
     Examples:
         >>> from oversight_rl.calibration.simulate import Schedule, simulate_log
         >>> log, _ = simulate_log(ModelParams(), Schedule(), streams=64, seed=3)
         >>> fit = calibrate(log, config=CalibrationConfig(profile=[]))
-        >>> fit.converged, sorted(fit.goodness)
-        (True, ['action', 'state'])
+        >>> fit.converged, fit.unreliable, sorted(fit.goodness)
+        (True, [], ['action', 'state'])
     """
-    base = base or ModelParams()
-    config = config or CalibrationConfig()
+    return _calibrate(log, base or ModelParams(), config or CalibrationConfig(),
+                      _Progress(logger.info))
+
+
+def _calibrate(incidents: IncidentLog, base: ModelParams, config: CalibrationConfig,
+               progress: _Progress) -> Calibration:
+    config.check_model(base)
     start = time.perf_counter()
-    hist = histories(log, base.filter_rates, base.ai_effort, config.microstep)
-    ll = LogLikelihood(hist, MixtureKernel(base))
-    maximiser = Maximiser(ll, config.max_iterations)
-    result = maximiser.run(start_point(log, base), BOUNDS)
-    gain = newton_gain(ll, result.x)
+    incidents = incidents.rescaled(config.time_unit)
+    progress.stage("the log's histories (one pass over its %d streams)", len(incidents.streams))
+    ll = LogLikelihood.of(incidents, base, config.microstep)
+    maximiser = Maximiser(ll, config.max_iterations, progress.callback())
+    progress.stage("maximising the likelihood over %d parameters (L-BFGS-B)", len(PARAMETERS))
+    result = maximiser.run(start_point(incidents, base), BOX)
+    grad, information = _curvature(ll, result.x)
+    gain = newton_gain(grad, information, _free(result.x, information))
     if not gain < NEWTON_GAIN:  # a line search stopped on a kink of the refit: once more
-        result = maximiser.run(result.x, BOUNDS)
-        gain = newton_gain(ll, result.x)
+        progress.stage("restarting from where the optimiser stopped (a Newton step would "
+                       "gain %.3g)", gain)
+        result = maximiser.run(result.x, BOX)
+        grad, information = _curvature(ll, result.x)
+        gain = newton_gain(grad, information, _free(result.x, information))
+    progress.stage("stopped after %d iterations: %s", result.nit, result.message)
     theta = torch.tensor(result.x, dtype=torch.float64)
     top = float(ll(theta))
-    estimates, covariance, at_bound, warnings = _observed_information(ll, theta, config.level)
+    estimates, covariance, at_bound, unidentified, warnings = _observed_information(
+        information, result.x, config.level)
     for name in config.profile:
+        if name in unidentified:
+            continue
+        progress.stage("profile-likelihood interval of %s (constrained fits)", name)
         i = PARAMETERS.index(name)
         step = estimates[name].se if math.isfinite(estimates[name].se) else 0.1 * result.x[i]
-        low, high = profile_interval(maximiser, result.x, top, i, list(BOUNDS), step,
-                                     config.level)
+        low, high = profile_interval(maximiser, result.x, top, i, BOX, step, config.level)
         estimates[name] = dataclasses.replace(estimates[name], profile_low=low, profile_high=high)
-    branching = _branching(ll, theta, covariance, at_bound, config.level)
-    warnings += _branching_warnings(branching, config.level)
+    branching = _branching(ll, theta, covariance, at_bound, unidentified, config.level)
     converged = gain < NEWTON_GAIN
+    unreliable = []
     if not converged:
-        warnings.insert(0, f"the optimiser did not converge ({result.message}; a Newton step "
-                        f"would still gain {gain:.3g} in log-likelihood): the estimates are not "
-                        "a maximum")
+        unreliable.append(f"the optimiser did not converge ({result.message}; a Newton step "
+                          f"would still gain {gain:.3g} in log-likelihood): the estimates are "
+                          "not a maximum")
+    if unidentified:
+        unreliable.append(
+            f"the log does not identify {', '.join(unidentified)}: the likelihood does not "
+            "depend on them near the estimate (a type without incidents, or no excitation "
+            "that effort below 1 lets through), so their values are the optimiser's starting "
+            "point, not estimates")
+    mixture_warnings, notes = _branching_messages(branching, config.level)
+    if at_bound:
+        notes.insert(0, f"{', '.join(at_bound)} at the bound of the parameter space (no Wald "
+                     "interval for them; the others' intervals condition on it)")
     params = None
     if branching["mixture"].value < 1:  # what the simulator runs is not explosive
-        values = dict(zip(PARAMETERS, result.x.tolist()))
         explosive_tail = not branching["power_law"].value < 1
-        params = dataclasses.replace(base, **values, excitation_scale=1.0,
-                                     allow_explosive=base.allow_explosive or explosive_tail)
+        params = model_of(base, result.x,
+                          allow_explosive=base.allow_explosive or explosive_tail)
+    progress.stage("time-rescaling check")
     goodness, rescaled = time_rescaling(ll, theta)
     if config.bootstrap:
-        _bootstrap(goodness, estimates, branching, log, base, config, result.x)
+        _bootstrap(goodness, estimates, branching, incidents, base, config, result.x, progress)
     return Calibration(
-        estimates=estimates, at_bound=at_bound, covariance=covariance, branching=branching,
-        goodness=goodness, rescaled=rescaled, log_likelihood=top, level=config.level,
-        incidents=[int(c) for c in log.counts()], streams=len(log.streams),
-        observed_time=log.observed_time(), fit_seconds=time.perf_counter() - start,
+        estimates=estimates, at_bound=at_bound, unidentified=unidentified,
+        covariance=covariance, branching=branching, goodness=goodness, rescaled=rescaled,
+        log_likelihood=top, level=config.level,
+        incidents=[int(c) for c in incidents.counts()], streams=len(incidents.streams),
+        observed_time=incidents.observed_time(), fit_seconds=time.perf_counter() - start,
         converged=converged, optimiser=f"{result.message} (Newton gain {gain:.2g})",
-        iterations=int(result.nit), params=params, warnings=warnings)
+        iterations=int(result.nit), params=params,
+        warnings=[*unreliable, *warnings, *mixture_warnings], unreliable=unreliable,
+        notes=notes)
 
 
 def _bootstrap(goodness: dict[str, dict], estimates: dict[str, Interval],
                branching: dict[str, Interval], log: IncidentLog, base: ModelParams,
-               config: CalibrationConfig, x: np.ndarray) -> None:
+               config: CalibrationConfig, x: np.ndarray, progress: _Progress) -> None:
     """Adds each type's bootstrap p-value to ``goodness`` and the bootstrap-t interval to each
-    estimate and branching ratio (see :mod:`.bootstrap`)."""
-    values = dict(zip(PARAMETERS, x.tolist()))
-    weights = fit_shape(base, values["kernel_rho"], values["kernel_beta"]).weights
-    process = Process(mu=x[:2], excitation=x[2:6].reshape(2, 2), weights=weights,
-                      rates=base.filter_rates, ai_effort=base.ai_effort)
-    refit = dataclasses.replace(config, profile=[], bootstrap=0)
-    fits = simulated_fits(process, log, lambda simulated: calibrate(simulated, base, refit),
-                          config.bootstrap, config.bootstrap_seed, config.microstep)
+    estimate and branching ratio (see :mod:`.bootstrap`); ``log`` in model time units."""
+    process = Process.of(model_of(base, x, allow_explosive=True))
+    refit = dataclasses.replace(config, profile=[], bootstrap=0, time_unit=1.0)
+    done = [0]
+
+    def fit_of(simulated: IncidentLog) -> Calibration:
+        done[0] += 1
+        progress.stage("bootstrap log %d of %d", done[0], config.bootstrap)
+        return _calibrate(simulated, base, refit, _Progress(None))
+
+    fits = simulated_fits(process, log, fit_of, config.bootstrap, config.bootstrap_seed,
+                          config.microstep)
     observed = {k: g["ks"] for k, g in goodness.items() if g["gaps"]}
     p = p_values(observed, [{k: f.goodness[k]["ks"] for k in observed} for f in fits])
     for name, value in p.items():
         goodness[name].update(bootstrap_p_value=value, bootstrap_logs=config.bootstrap)
-    lower = dict(zip(PARAMETERS, (b[0] for b in BOUNDS)))
     for table, of in ((estimates, lambda f: f.estimates), (branching, lambda f: f.branching)):
         for name, e in table.items():
             draws = np.array([(of(f)[name].value, of(f)[name].se) for f in fits])
             low, high = studentized_interval(e.value, e.se, draws[:, 0], draws[:, 1],
                                              config.level)
-            if lower.get(name) is not None:
-                low = max(low, lower[name])
+            lower = BOUNDS.get(name, (None, None))[0]
+            if lower is not None:
+                low = max(low, lower)
             table[name] = dataclasses.replace(e, bootstrap_low=low, bootstrap_high=high)
 
 
-def _free(x: np.ndarray) -> np.ndarray:
+def _curvature(ll: LogLikelihood, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The gradient of ``log L`` at ``x`` and the observed information (minus its Hessian)."""
+    theta = torch.tensor(x, dtype=torch.float64, requires_grad=True)
+    (grad,) = torch.autograd.grad(ll(theta), theta)
+    return grad.numpy(), -torch.autograd.functional.hessian(ll, theta.detach()).numpy()
+
+
+def _off_bound(x: np.ndarray) -> np.ndarray:
     """The parameters strictly inside their bounds."""
     out = np.ones(len(x), dtype=bool)
-    for i, (lo, hi) in enumerate(BOUNDS):
+    for i, (lo, hi) in enumerate(BOX):
         out[i] = not ((lo is not None and x[i] <= lo + 1e-7 * max(1.0, abs(lo)))
                       or (hi is not None and x[i] >= hi - 1e-7 * max(1.0, abs(hi))))
     return out
 
 
-def newton_gain(ll: LogLikelihood, x: np.ndarray) -> float:
-    """The log-likelihood a Newton step over the free parameters would gain at ``x``
-    (``g' I^-1 g / 2``; infinite where the observed information is not positive definite)."""
-    theta = torch.tensor(x, dtype=torch.float64, requires_grad=True)
-    (grad,) = torch.autograd.grad(ll(theta), theta)
-    free = _free(x)
-    information = -torch.autograd.functional.hessian(ll, theta.detach()).numpy()[np.ix_(free, free)]
-    g = grad.numpy()[free]
+def _flat(information: np.ndarray) -> np.ndarray:
+    """The parameters the log-likelihood does not depend on near the estimate: their row of
+    the observed information is zero (exactly, as it is when no incident of the log lets them
+    act: a type without incidents, or every excitation damped by effort 1)."""
+    return ~np.any(information != 0.0, axis=1)
+
+
+def _free(x: np.ndarray, information: np.ndarray) -> np.ndarray:
+    """The parameters the observed information applies to: off their bounds and identified."""
+    return _off_bound(x) & ~_flat(information)
+
+
+def newton_gain(grad: np.ndarray, information: np.ndarray, free: np.ndarray) -> float:
+    """The log-likelihood a Newton step over the ``free`` parameters would gain
+    (``g' I^-1 g / 2``; infinite where their observed information is not positive
+    definite)."""
     if not free.any():
         return 0.0
-    if np.linalg.eigvalsh(information).min() <= 0:
+    sub, g = information[np.ix_(free, free)], grad[free]
+    if np.linalg.eigvalsh(sub).min() <= 0:
         return math.inf
-    return float(0.5 * g @ np.linalg.solve(information, g))
+    return float(0.5 * g @ np.linalg.solve(sub, g))
 
 
-def _observed_information(ll: LogLikelihood, theta: torch.Tensor, level: float
-                          ) -> tuple[dict[str, Interval], np.ndarray, list[str], list[str]]:
-    """Wald intervals from the inverse observed information of the parameters off their
-    bounds; returns the estimates, the covariance, the parameters at a bound and warnings."""
+def _observed_information(information: np.ndarray, x: np.ndarray, level: float
+                          ) -> tuple[dict[str, Interval], np.ndarray, list[str], list[str],
+                                     list[str]]:
+    """Wald intervals from the inverse observed information of the identified parameters off
+    their bounds; returns the estimates, the covariance, the parameters at a bound, those the
+    log does not identify and warnings."""
     z = float(stats.norm.ppf(0.5 + level / 2))
-    lower = [b[0] for b in BOUNDS]
-    free = _free(theta.numpy())
-    at_bound = [p for p, f in zip(PARAMETERS, free) if not f]
-    information = -torch.autograd.functional.hessian(ll, theta).numpy()[np.ix_(free, free)]
+    lower = [b[0] for b in BOX]
+    flat = _flat(information) & _off_bound(x)
+    free = _free(x, information)
+    at_bound = [p for p, f in zip(PARAMETERS, _off_bound(x)) if not f]
+    unidentified = [p for p, f in zip(PARAMETERS, flat) if f]
+    sub = information[np.ix_(free, free)]
     covariance = np.full((len(PARAMETERS), len(PARAMETERS)), np.nan)
     warnings = []
-    if free.any() and np.linalg.eigvalsh(information).min() > 0:
-        covariance[np.ix_(free, free)] = np.linalg.inv(information)
-    else:
+    if free.any() and np.linalg.eigvalsh(sub).min() > 0:
+        covariance[np.ix_(free, free)] = np.linalg.inv(sub)
+    elif free.any():
         warnings.append("the observed information is not positive definite: the log does not "
                         "identify every parameter (no standard errors)")
-    if at_bound:
-        warnings.append(f"{', '.join(at_bound)} at the bound of the parameter space (no Wald "
-                        "interval for them; the others' intervals condition on it)")
     estimates = {}
-    for i, name in enumerate(PARAMETERS):
+    for i, (name, value) in enumerate(from_vector(x).items()):
         se = math.sqrt(covariance[i, i]) if np.isfinite(covariance[i, i]) else math.nan
-        value = float(theta[i])
         estimates[name] = Interval(value, se, max(value - z * se, lower[i]), value + z * se)
-    return estimates, covariance, at_bound, warnings
+    return estimates, covariance, at_bound, unidentified, warnings
 
 
 def _branching(ll: LogLikelihood, theta: torch.Tensor, covariance: np.ndarray,
-               at_bound: list[str], level: float) -> dict[str, Interval]:
-    """The two branching ratios with delta-method intervals."""
+               at_bound: list[str], unidentified: list[str], level: float
+               ) -> dict[str, Interval]:
+    """The two branching ratios with delta-method intervals on the log scale (the ratios are
+    positive: ``value * exp(-+ z se / value)``, which never ends below 0); no standard error
+    when the log does not identify a parameter."""
     z = float(stats.norm.ppf(0.5 + level / 2))
-    free = np.array([p not in at_bound for p in PARAMETERS])
+    free = np.array([p not in at_bound and p not in unidentified for p in PARAMETERS])
 
     def power_law(x):
         _, a, rho, beta = unpack(x)
@@ -341,7 +468,7 @@ def _branching(ll: LogLikelihood, theta: torch.Tensor, covariance: np.ndarray,
 
     out = {}
     for name, ratio in (("power_law", power_law), ("mixture", mixture)):
-        if name == "power_law" and float(theta[7]) <= 1.0:
+        if name == "power_law" and float(unpack(theta)[3]) <= 1.0:
             out[name] = Interval(math.inf, math.nan, math.nan, math.nan)  # infinite integral
             continue
         x = theta.clone().requires_grad_(True)
@@ -349,31 +476,37 @@ def _branching(ll: LogLikelihood, theta: torch.Tensor, covariance: np.ndarray,
         (grad,) = torch.autograd.grad(value, x)
         grad = np.where(free, grad.numpy(), 0.0)
         var = float(grad @ np.where(np.isnan(covariance), 0.0, covariance) @ grad)
-        se = math.sqrt(var) if var >= 0 and not np.isnan(covariance[free][:, free]).any() \
-            else math.nan
-        out[name] = Interval(value.item(), se, value.item() - z * se, value.item() + z * se)
+        known = not unidentified and not np.isnan(covariance[free][:, free]).any()
+        se = math.sqrt(var) if var >= 0 and known else math.nan
+        v = value.item()
+        spread = math.exp(z * se / v) if v > 0 else math.nan
+        out[name] = Interval(v, se, v / spread, v * spread)
     return out
 
 
-def _branching_warnings(branching: dict[str, Interval], level: float) -> list[str]:
-    """Warnings for an explosive estimate, or an interval that reaches 1."""
+def _branching_messages(branching: dict[str, Interval], level: float
+                        ) -> tuple[list[str], list[str]]:
+    """Warnings for the fitted mixture (what the simulator runs): explosive, or an interval
+    that reaches 1; notes for the power law's ratio, whose tail beyond the log's lags is an
+    extrapolation that the simulator does not run."""
     pct, mixture, power = f"{100 * level:g}%", branching["mixture"], branching["power_law"]
     if not mixture.value < 1:
         return [(f"the branching ratio of the fitted mixture is {mixture.value:.4g} >= 1: the "
                  "fitted process is explosive; no parameter file (train, evaluate and solve "
-                 "refuse it)")]
-    out = []
+                 "refuse it)")], []
+    warnings, notes = [], []
     if not mixture.high < 1:
-        out.append(f"the {pct} interval of the branching ratio reaches 1 ([{mixture.low:.4g}, "
-                   f"{mixture.high:.4g}]): the log does not rule out an explosive process")
+        warnings.append(f"the {pct} interval of the branching ratio reaches 1 "
+                        f"([{mixture.low:.4g}, {mixture.high:.4g}]): the log does not rule out "
+                        "an explosive process")
     if not power.value < 1:
-        out.append(f"the power law's branching ratio is {power.value:.4g} >= 1 (beta = "
-                   "kernel_beta <= 1 or close to it): the tail beyond the fit grid, which the "
-                   "log does not see, would make the power law explosive, while the mixture "
-                   f"the simulator runs has {mixture.value:.4g}; the parameter file sets "
-                   "allow_explosive: true so that the commands take it")
+        notes.append(f"the power law's branching ratio is {power.value:.4g} >= 1 (beta = "
+                     "kernel_beta <= 1 or close to it): the tail beyond the fit grid, which the "
+                     "log does not see, would make the power law explosive, while the mixture "
+                     f"the simulator runs has {mixture.value:.4g}; the parameter file sets "
+                     "allow_explosive: true so that the commands take it")
     elif not power.high < 1:
-        out.append(f"the {pct} interval of the power law's branching ratio reaches 1 "
-                   f"([{power.low:.4g}, {power.high:.4g}]; its tail beyond the log's lags is "
-                   "an extrapolation)")
-    return out
+        notes.append(f"the {pct} interval of the power law's branching ratio reaches 1 "
+                     f"([{power.low:.4g}, {power.high:.4g}]): its tail beyond the log's lags "
+                     "is an extrapolation; the simulator runs the mixture")
+    return warnings, notes

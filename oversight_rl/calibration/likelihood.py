@@ -14,17 +14,68 @@ likelihood is continuous and smooth between the shapes where a weight enters or 
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
+
 import numpy as np
 import torch
 
-from oversight_rl.calibration.history import Histories
-from oversight_rl.physics.kernel import fit_design, fit_shape
+from oversight_rl.calibration.history import Histories, histories
+from oversight_rl.calibration.log import IncidentLog
+from oversight_rl.physics.kernel import fit_design, fit_kernel, fit_shape
 from oversight_rl.physics.params import ModelParams
 
 # the estimated parameters, by their ModelParams fields, in the order of the parameter vector
+# (:func:`to_vector` / :func:`from_vector` / :func:`unpack` are the only code that knows it)
 PARAMETERS = ("baseline_state", "baseline_action", "excitation_ss", "excitation_sa",
               "excitation_as", "excitation_aa", "kernel_rho", "kernel_beta")
 SYMBOLS = ("mu_S", "mu_A", "A_SS", "A_SA", "A_AS", "A_AA", "rho", "beta")
+BASELINE = ("baseline_state", "baseline_action")  # mu [2]
+EXCITATION = (("excitation_ss", "excitation_sa"), ("excitation_as", "excitation_aa"))  # A [2, 2]
+_MU = [PARAMETERS.index(name) for name in BASELINE]
+_A = [PARAMETERS.index(name) for row in EXCITATION for name in row]
+_RHO, _BETA = PARAMETERS.index("kernel_rho"), PARAMETERS.index("kernel_beta")
+
+
+def to_vector(values: ModelParams | Mapping[str, float]) -> np.ndarray:
+    """The parameter vector (order of :data:`PARAMETERS`) of a model, whose excitation is its
+    ``excitation_matrix`` (``excitation_scale`` applied), or of values by field name."""
+    if isinstance(values, ModelParams):
+        a = values.excitation_matrix
+        values = {"baseline_state": values.baseline_state,
+                  "baseline_action": values.baseline_action,
+                  **{name: a[i, j] for i, row in enumerate(EXCITATION)
+                     for j, name in enumerate(row)},
+                  "kernel_rho": values.kernel_rho, "kernel_beta": values.kernel_beta}
+    missing = [name for name in PARAMETERS if name not in values]
+    if missing:
+        raise ValueError(f"to_vector: values lack {', '.join(missing)}; allowed: a ModelParams "
+                         f"or a mapping with every one of {', '.join(PARAMETERS)}")
+    return np.array([float(values[name]) for name in PARAMETERS])
+
+
+def from_vector(theta: np.ndarray | torch.Tensor) -> dict[str, float]:
+    """The ``ModelParams`` fields of a parameter vector (with ``excitation_scale=1`` they are the
+    model: see :func:`model_of`)."""
+    if len(theta) != len(PARAMETERS):
+        raise ValueError(f"from_vector: a vector of {len(theta)} values; allowed: "
+                         f"{len(PARAMETERS)} ({', '.join(PARAMETERS)})")
+    return {name: float(v) for name, v in zip(PARAMETERS, theta)}
+
+
+def model_of(base: ModelParams, theta: np.ndarray, **changes) -> ModelParams:
+    """``base`` with the parameter vector's values (and ``excitation_scale=1``: the vector's
+    excitation is the matrix itself) and ``changes``."""
+    return dataclasses.replace(base, **from_vector(theta), excitation_scale=1.0, **changes)
+
+
+def branching_ratios(params: ModelParams) -> dict[str, float]:
+    """The two branching ratios of a model, as :class:`~.fit.Calibration` reports its estimate's:
+    ``power_law`` (``ModelParams.branching_ratio``) and ``mixture``, the spectral radius of ``A``
+    times the fitted mixture's integral ``sum_k w_k / beta_k`` (what the simulator runs)."""
+    fit = fit_kernel(params)
+    return {"power_law": params.branching_ratio,
+            "mixture": params.excitation_radius * float(np.sum(fit.weights / fit.rates))}
 
 
 class MixtureKernel:
@@ -59,8 +110,9 @@ class MixtureKernel:
 
 
 def unpack(theta: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``(mu [2], A [2, 2], rho, beta)`` of the parameter vector (order of :data:`PARAMETERS`)."""
-    return theta[:2], theta[2:6].reshape(2, 2), theta[6], theta[7]
+    """``(mu [2], A [2, 2], rho, beta)`` of a parameter vector (a tensor, differentiable, or an
+    array)."""
+    return theta[_MU], theta[_A].reshape(2, 2), theta[_RHO], theta[_BETA]
 
 
 class LogLikelihood:
@@ -83,6 +135,14 @@ class LogLikelihood:
         self.stream_drive_end = t(hist.drive_end)
         self.drive_end = self.stream_drive_end.sum(0)  # [2, K] over all streams
         self.observed_time = float(hist.horizons.sum())
+
+    @classmethod
+    def of(cls, log: IncidentLog, params: ModelParams, microstep: float | None = None
+           ) -> LogLikelihood:
+        """The likelihood of ``log`` (in model time units) on ``params``' filter rates, fit grid
+        and AI effort; with ``microstep``, that of the simulator's discretisation."""
+        return cls(histories(log, params.filter_rates, params.ai_effort, microstep),
+                   MixtureKernel(params))
 
     def intensities(self, theta: torch.Tensor) -> torch.Tensor:
         """``lambda^{i_n}(t_n)`` at each incident ``[n]``."""

@@ -18,6 +18,7 @@ A stream's rows are contiguous and sorted by time. :func:`read_log` refuses a ba
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,6 +79,15 @@ class IncidentLog:
     def observed_time(self) -> float:
         """The sum of the horizons."""
         return float(sum(s.horizon for s in self.streams))
+
+    def rescaled(self, unit: float) -> IncidentLog:
+        """The log with its times and horizons in a unit ``unit`` times longer than its own
+        (``unit`` of the model's time per unit of the log's)."""
+        if unit == 1.0:
+            return self
+        return IncidentLog(tuple(dataclasses.replace(
+            s, horizon=s.horizon * unit, times=s.times * unit, starts=s.starts * unit)
+            for s in self.streams))
 
     def describe(self) -> str:
         n_s, n_a = self.counts()

@@ -1,6 +1,9 @@
 """What a calibration writes: the estimates table, its JSON summary, the time-rescaling QQ
 figure and the parameter file that ``train``, ``evaluate`` and ``solve`` take as it is
-(``--config-dir <run>/conf env=calibrated``)."""
+(``--config-dir <run>/conf env=calibrated``). ``summary.json`` writes a non-finite number as
+the string ``"inf"``, ``"-inf"`` or ``"nan"`` (JSON has none; ``float`` reads each back), so an
+infinite value (an open profile end, the power law's ratio at ``beta <= 1``) and a missing one
+(no standard error) stay apart, as in ``estimates.csv``."""
 
 from __future__ import annotations
 
@@ -17,14 +20,27 @@ from oversight_rl.calibration.likelihood import PARAMETERS, SYMBOLS
 PARAMS_FILE = Path("conf") / "env" / "calibrated.yaml"  # inside the run folder
 
 
+def json_numbers(value):
+    """``value`` with each non-finite float as the string ``"inf"``, ``"-inf"`` or ``"nan"``."""
+    if isinstance(value, dict):
+        return {k: json_numbers(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_numbers(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)  # 'inf', '-inf', 'nan'
+    return value
+
+
 def summary(fit: Calibration) -> dict:
-    """The JSON-safe content of ``summary.json`` (after its status)."""
-    return {
+    """The JSON-safe content of ``summary.json`` (after its status), non-finite numbers as
+    strings (:func:`json_numbers`)."""
+    return json_numbers({
         "level": fit.level,
         "log": {"streams": fit.streams, "observed_time": fit.observed_time,
                 "incidents": dict(zip(("state", "action"), fit.incidents))},
         "estimates": {name: fit.estimates[name].as_dict() for name in PARAMETERS},
         "at_bound": fit.at_bound,
+        "unidentified": fit.unidentified,
         "covariance": {"parameters": list(PARAMETERS), "matrix": fit.covariance.tolist()},
         "branching_ratio": {k: v.as_dict() for k, v in fit.branching.items()},
         "goodness_of_fit": fit.goodness,
@@ -33,7 +49,9 @@ def summary(fit: Calibration) -> dict:
         "optimiser": {"converged": fit.converged, "message": fit.optimiser,
                       "iterations": fit.iterations},
         "warnings": fit.warnings,
-    }
+        "unreliable": fit.unreliable,
+        "notes": fit.notes,
+    })
 
 
 def table(fit: Calibration) -> str:
@@ -55,7 +73,8 @@ def table(fit: Calibration) -> str:
 
     for symbol, name in zip(SYMBOLS, PARAMETERS):
         e = fit.estimates[name]
-        bound = " (at its bound)" if name in fit.at_bound else ""
+        bound = (" (at its bound)" if name in fit.at_bound else
+                 " (not identified: the optimiser's start)" if name in fit.unidentified else "")
         profile = ("" if np.isnan(e.profile_low) else
                    f"[{e.profile_low:.4f}, {e.profile_high:.4f}]")
         lines.append(f"| {symbol} | {name} | {e.value:.4f}{bound} | {e.se:.4f} | "
@@ -64,7 +83,7 @@ def table(fit: Calibration) -> str:
               "mixture": "branching ratio (fitted mixture: rho(A) sum_k w_k / beta_k)"}
     for key, b in fit.branching.items():
         lines.append(f"| {labels[key]} | | {b.value:.4f} | {b.se:.4f} | "
-                     f"[{b.low:.4f}, {b.high:.4f}] (delta method) | |{boot_cell(b)}")
+                     f"[{b.low:.4f}, {b.high:.4f}] (delta method, log scale) | |{boot_cell(b)}")
     extra = f" bootstrap p-value ({boot} logs) |" if boot else ""
     lines += ["", f"| time-rescaling check | KS statistic | p-value |{extra} gaps |",
               "|---|---|---|" + ("---|" if boot else "") + "---|"]
@@ -72,7 +91,7 @@ def table(fit: Calibration) -> str:
         cell = f" {g.get('bootstrap_p_value', math.nan):.4f} |" if boot else ""
         lines.append(f"| {name} incidents | {g['ks']:.4f} | {g['p_value']:.4f} |{cell} "
                      f"{g['gaps']} |")
-    lines += ["", *(f"WARNING: {w}" for w in fit.warnings)]
+    lines += ["", *(f"WARNING: {w}" for w in fit.warnings), *(f"Note: {n}" for n in fit.notes)]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -127,10 +146,14 @@ def qq_figure(path: Path, fit: Calibration) -> None:
 
 def params_yaml(fit: Calibration, source: str) -> str:
     """The ``env`` option ``calibrated``: the ``env`` schema with every ``ModelParams`` field
-    of the fitted model (``source`` names the log in its header)."""
+    of the fitted model (``source`` names the log in its header, and the header says why the
+    estimates are not a model when they are not: written only on request)."""
     lines = [f"# the incident process calibrated from {source} (python -m oversight_rl.calibrate);",
-             "# use with: python -m oversight_rl.train --config-dir <this run>/conf env=calibrated",
-             "defaults:", "  - baseline", "  - _self_", "", "params:"]
+             "# use with: python -m oversight_rl.train --config-dir <this run>/conf env=calibrated"]
+    if fit.unreliable:
+        lines += ["# UNRELIABLE, written on request (calibration.write_unreliable=true):",
+                  *(f"#   {reason}" for reason in fit.unreliable)]
+    lines += ["defaults:", "  - baseline", "  - _self_", "", "params:"]
     for name, value in dataclasses.asdict(fit.params).items():
         lines.append(f"  {name}: {_yaml_value(value)}")
     return "\n".join(lines) + "\n"
@@ -145,15 +168,17 @@ def _yaml_value(value) -> str:
     return text
 
 
-def write_run(run_dir: Path, fit: Calibration, source: str) -> list[Path]:
+def write_run(run_dir: Path, fit: Calibration, source: str, write_unreliable: bool = False
+              ) -> list[Path]:
     """Write the calibration's files into ``run_dir``; returns them (the parameter file only
-    when the fitted process is not explosive)."""
+    when the fitted process is not explosive, and when the fit is reliable or
+    ``write_unreliable``)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     written = [run_dir / "table.md", run_dir / "estimates.csv", run_dir / "figures" / "qq.png"]
     written[0].write_text(table(fit))
     write_estimates_csv(written[1], fit)
     qq_figure(written[2], fit)
-    if fit.params is not None:
+    if fit.params is not None and (write_unreliable or not fit.unreliable):
         path = run_dir / PARAMS_FILE
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(params_yaml(fit, source))

@@ -13,6 +13,7 @@ so the log's marks are empty.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -23,6 +24,11 @@ from oversight_rl.physics.regimes import HUMAN, initial_regimes
 from oversight_rl.physics.simulator import Simulator
 
 MAX_REPORTED = 32  # incidents per channel and decision interval before a path is invalid
+# the example log that ships with the package (``python -m oversight_rl.calibrate
+# example=incidents.csv`` copies it): ``simulate_log(ModelParams(), Schedule(), 200, seed=3)``
+# written by ``write_log``, 200 streams of the baseline model
+EXAMPLE = Path(__file__).with_name("example_incidents.csv")
+EXAMPLE_SEED, EXAMPLE_STREAMS = 3, 200
 
 
 @dataclass(frozen=True)

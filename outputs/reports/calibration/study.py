@@ -47,17 +47,12 @@ def _seed(kind: int, config: int, size: int, rep: int) -> int:
 
 
 def _true_values(scale: float) -> dict[str, float]:
-    from oversight_rl.calibration.likelihood import PARAMETERS
+    from oversight_rl.calibration.likelihood import branching_ratios, from_vector, to_vector
     from oversight_rl.physics import ModelParams
-    from oversight_rl.physics.kernel import fit_kernel
 
     p = ModelParams(excitation_scale=scale)
-    a = p.excitation_matrix
-    values = dict(zip(PARAMETERS, [*p.baseline, *a.ravel(), p.kernel_rho, p.kernel_beta]))
-    values["branching_power_law"] = p.branching_ratio
-    values["branching_mixture"] = p.excitation_radius * float(
-        np.sum(fit_kernel(p).weights / p.filter_rates))
-    return values
+    return {**from_vector(to_vector(p)),
+            **{f"branching_{k}": v for k, v in branching_ratios(p).items()}}
 
 
 def _row(fit, **about) -> dict:
@@ -214,7 +209,7 @@ def _bootstrapped(task: tuple, logs: int = 19) -> list[dict]:
 
     kind, size, rep = task
     seed = _seed(5 + ("model", *MISSPECIFIED).index(kind), 0, size, rep)
-    log, invalid = _simulate(1.0, size, seed, kind)
+    log, _ = _simulate(1.0, size, seed, kind)
     fit = calibrate(log, ModelParams(), CalibrationConfig(profile=[], bootstrap=logs,
                                                           bootstrap_seed=seed))
     row = {"logs": kind, "streams": size, "rep": rep, "seed": seed, "likelihood": "continuous",
@@ -293,17 +288,16 @@ def multistart(args) -> None:
     results/multistart.csv (the best refit's log-likelihood gain over the estimate)."""
     import torch
 
-    from oversight_rl.calibration.fit import BOUNDS, Maximiser
-    from oversight_rl.calibration.history import histories
-    from oversight_rl.calibration.likelihood import PARAMETERS, LogLikelihood, MixtureKernel
+    from oversight_rl.calibration.fit import BOX, Maximiser
+    from oversight_rl.calibration.likelihood import LogLikelihood, from_vector, to_vector
     from oversight_rl.physics import ModelParams
+    from oversight_rl.run_folder import write_csv
 
     torch.set_num_threads(1)
     out = []
     for config in args.configs:
         scale = CONFIGS[config]
         base, truth = ModelParams(excitation_scale=scale), _true_values(scale)
-        start = np.array([truth[p] for p in PARAMETERS])
         for size in args.sizes:
             fits = [r for r in _read(RESULTS / "replications.csv") if r["config"] == config
                     and r["streams"] == size and r["likelihood"] == "microstep"]
@@ -311,20 +305,21 @@ def multistart(args) -> None:
                       / r["kernel_rho_se"])
             for r in fits[:args.reps]:
                 log, _ = _simulate(scale, size, int(r["seed"]))
-                ll = LogLikelihood(histories(log, base.filter_rates, base.ai_effort,
-                                             LIKELIHOODS["microstep"]), MixtureKernel(base))
-                estimate = np.array([r[p] for p in PARAMETERS])
-                top = float(ll(torch.tensor(estimate, dtype=torch.float64)))
-                best, x = max((Maximiser(ll, 2000)(np.r_[start[:6], shape], list(BOUNDS))
-                               for shape in ((2.0, 1.5), (0.5, 4.0), (8.0, 0.8), (1.0, 2.0))),
+                ll = LogLikelihood.of(log, base, LIKELIHOODS["microstep"])
+                top = float(ll(torch.tensor(to_vector(r), dtype=torch.float64)))
+                starts = (to_vector({**truth, "kernel_rho": rho, "kernel_beta": beta})
+                          for rho, beta in ((2.0, 1.5), (0.5, 4.0), (8.0, 0.8), (1.0, 2.0)))
+                best, x = max((Maximiser(ll, 2000)(start, BOX) for start in starts),
                               key=lambda fit: fit[0])
                 out.append({"config": config, "streams": size, "rep": int(r["rep"]),
                             "rho_error_in_se": (r["kernel_rho"] - truth["kernel_rho"])
                             / r["kernel_rho_se"], "kernel_rho": r["kernel_rho"],
                             "kernel_beta": r["kernel_beta"], "log_likelihood": top,
-                            "best_refit_gain": best - top, "refit_rho": x[6], "refit_beta": x[7]})
+                            "best_refit_gain": best - top,
+                            "refit_rho": from_vector(x)["kernel_rho"],
+                            "refit_beta": from_vector(x)["kernel_beta"]})
                 print(out[-1], flush=True)
-    _write_csv(RESULTS / "multistart.csv", out)
+    write_csv(RESULTS / "multistart.csv", out)
 
 
 def misspecified(args) -> None:
@@ -390,6 +385,7 @@ def _mc(p: float, n: int) -> float:
 
 def summarise(args) -> None:
     from oversight_rl.calibration.likelihood import PARAMETERS, SYMBOLS
+    from oversight_rl.run_folder import write_csv
 
     TABLES.mkdir(exist_ok=True)
     FIGURES.mkdir(exist_ok=True)
@@ -435,7 +431,7 @@ def summarise(args) -> None:
                               *(float(np.mean(ks[k] < 0.05)) for k in ks),
                               *(float(np.mean(ks[k] < 0.10)) for k in ks),
                               float(np.mean([r["fit_seconds"] for r in mine]))))
-    _write_csv(TABLES / "estimates.csv", stats)
+    write_csv(TABLES / "estimates.csv", stats)
     _estimates_markdown(stats)
     _ks_markdown(lines)
     _figures(stats)
@@ -539,14 +535,6 @@ def _bootstrap_table(rows: list[dict]) -> None:
             out.append(f"| {kind} | {size} | {len(mine)} | {int(mine[0]['bootstrap_logs'])} | "
                        f"{cells[0]} | {cells[1]} | {means} |")
     (TABLES / "bootstrap.md").write_text("\n".join(out) + "\n")
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    with path.open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=keys)
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def _estimates_markdown(stats: list[dict]) -> None:
