@@ -391,7 +391,7 @@ def test_a_log_that_cannot_identify_a_parameter_says_which_and_keeps_its_start()
     assert len(fit.unreliable) == 1 and fit.unreliable[0].startswith(
         "the log does not identify excitation_ss, excitation_sa, excitation_as, excitation_aa, "
         "kernel_rho, kernel_beta: the likelihood does not depend on them")
-    assert fit.unreliable[0] in fit.warnings and np.isnan(fit.branching["mixture"].se)
+    assert fit.warnings == fit.unreliable and np.isnan(fit.branching["mixture"].se)
     assert "(not identified: the optimiser's start)" in table(fit)
     # one incident type only: the other type's excitation (A's column) does not act
     only_s = IncidentLog(tuple(dataclasses.replace(s, times=s.times[s.types == 0],
@@ -497,6 +497,8 @@ def test_warnings_are_for_the_mixture_and_the_power_law_tail_is_a_note():
     assert warnings[0].startswith("the 90% interval of the branching ratio reaches 1")
     warnings, notes = messages((1.1, 0.1, 0.95, 1.3), (1.2, 0.2, 0.86, 1.67))
     assert "the fitted process is explosive" in warnings[0] and notes == []
+    nan = math.nan  # no standard error: the interval says nothing
+    assert messages((0.4, nan, nan, nan), (0.5, nan, nan, nan)) == ([], [])
 
 
 def test_the_branching_intervals_are_on_the_log_scale():

@@ -488,14 +488,15 @@ def _branching_messages(branching: dict[str, Interval], level: float
                         ) -> tuple[list[str], list[str]]:
     """Warnings for the fitted mixture (what the simulator runs): explosive, or an interval
     that reaches 1; notes for the power law's ratio, whose tail beyond the log's lags is an
-    extrapolation that the simulator does not run."""
+    extrapolation that the simulator does not run (an interval without a standard error, NaN,
+    says nothing)."""
     pct, mixture, power = f"{100 * level:g}%", branching["mixture"], branching["power_law"]
     if not mixture.value < 1:
         return [(f"the branching ratio of the fitted mixture is {mixture.value:.4g} >= 1: the "
                  "fitted process is explosive; no parameter file (train, evaluate and solve "
                  "refuse it)")], []
     warnings, notes = [], []
-    if not mixture.high < 1:
+    if mixture.high >= 1:
         warnings.append(f"the {pct} interval of the branching ratio reaches 1 "
                         f"([{mixture.low:.4g}, {mixture.high:.4g}]): the log does not rule out "
                         "an explosive process")
@@ -505,7 +506,7 @@ def _branching_messages(branching: dict[str, Interval], level: float
                      "log does not see, would make the power law explosive, while the mixture "
                      f"the simulator runs has {mixture.value:.4g}; the parameter file sets "
                      "allow_explosive: true so that the commands take it")
-    elif not power.high < 1:
+    elif power.high >= 1:
         notes.append(f"the {pct} interval of the power law's branching ratio reaches 1 "
                      f"([{power.low:.4g}, {power.high:.4g}]): its tail beyond the log's lags "
                      "is an extrapolation; the simulator runs the mixture")

@@ -135,7 +135,8 @@ def qq_figure(path: Path, fit: Calibration) -> None:
         ax.set_ylabel("1 - exp(-rescaled gap), sorted")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 1)
-        ax.legend(loc="upper left", fontsize=8)
+        if n:
+            ax.legend(loc="upper left", fontsize=8)
     fig.suptitle("time-rescaling check (gaps of the compensator between incidents, "
                  "unit exponential under the model)", fontsize=9)
     fig.tight_layout()
