@@ -1,7 +1,8 @@
 """Environments: the batched TorchRL simulator, its transforms, the env factory and the
 Gymnasium registration (``oversight_rl/TurbulentOversight-v0``, registered on import)."""
 
-from oversight_rl.envs.factory import EnvConfig, EnvSpec, make_env
+from oversight_rl.envs.factory import EnvConfig, EnvSpec, make_env, make_network_env
+from oversight_rl.envs.network import NetworkOversightEnv
 from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
 
@@ -12,7 +13,9 @@ __all__ = [
     "EnvConfig",
     "EnvSpec",
     "HawkesFilterBank",
+    "NetworkOversightEnv",
     "PolicyObservation",
     "TurbulentOversightEnv",
     "make_env",
+    "make_network_env",
 ]

@@ -10,13 +10,16 @@ a spec.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 from torchrl.envs import Compose, TransformedEnv
 
+from oversight_rl.envs.network import GROUP, NetworkOversightEnv
 from oversight_rl.envs.resources import check_device, check_memory
 from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
+from oversight_rl.physics.network import SCALES, Network
 from oversight_rl.physics.params import ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.simulator import MICROSTEPS
@@ -33,17 +36,51 @@ def torch_dtype(name: str | torch.dtype, field_name: str = "env.dtype") -> torch
 
 
 @dataclass
+class AgentScales:
+    """Per-agent multipliers of a network (``env.agent_scales``): one number for every agent
+    or a list of ``env.agents``; they multiply ``env.params``' own scales."""
+
+    excitation_scale: Any = 1.0
+    human_cost_scale: Any = 1.0
+    switch_fee_scale: Any = 1.0
+    mu_scale: Any = 1.0
+
+
+@dataclass
 class EnvConfig:
-    """The ``env`` config group: model parameters and numerical settings."""
+    """The ``env`` config group: model parameters, numerical settings and the network
+    (``env.agents`` AI agents, ``env.supervisors`` of them supervised at most at once, the
+    coupling ``env.coupling`` over ``env.graph``; one agent is the single-agent model)."""
 
     params: ModelParams = field(default_factory=ModelParams)
     dtype: str = "float32"
     device: str = "cpu"
     max_reported_incidents: int = 8
     microstep: str = "eager"
+    agents: int = 1
+    supervisors: int = 1
+    coupling: float = 0.0
+    graph: Any = "complete"
+    agent_scales: AgentScales = field(default_factory=AgentScales)
+
+    def network(self) -> Network:
+        """The validated network of these settings (errors name the ``env.`` setting)."""
+        scales = {name: getattr(self.agent_scales, name) for name in SCALES}
+        try:
+            net = Network(self.agents, self.supervisors, self.coupling, self.graph, **scales)
+            net.check_stable(self.params)
+        except ValueError as err:
+            where = "env.agent_scales." if str(err).startswith(SCALES) else "env."
+            raise ValueError(f"{where}{err}") from None
+        return net
 
     def __post_init__(self) -> None:
         torch_dtype(self.dtype)
+        if self.network().agents > 1 and self.microstep == "compiled":
+            raise ValueError(
+                f"env.microstep='compiled' simulates one agent; allowed with "
+                f"env.agents={self.agents}: env.microstep=eager"
+            )
         if self.microstep not in MICROSTEPS:
             raise ValueError(
                 f"env.microstep={self.microstep!r} is not supported; allowed: {list(MICROSTEPS)}"
@@ -73,6 +110,8 @@ class EnvSpec:
         microstep: ``"eager"`` or ``"compiled"`` (see :class:`~oversight_rl.physics.Simulator`).
         recommender: the nominal recommender of ``params`` (solved or loaded from its cache
             when None).
+        network: the agents and supervisors (one agent by default). A network of one agent
+            is folded into ``params`` (its multipliers applied): the single-agent model.
 
     Examples:
         >>> spec = EnvSpec(ModelParams(excitation_scale=1.5))
@@ -87,9 +126,16 @@ class EnvSpec:
     max_reported_incidents: int = 8
     recommender: NominalRecommender | None = None
     microstep: str = "eager"
+    network: Network = field(default_factory=Network)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", as_params(self.params))
+        if not isinstance(self.network, Network):
+            raise TypeError(f"network must be a Network, got {type(self.network).__name__}")
+        if self.network.agents == 1:
+            object.__setattr__(self, "params", self.network.agent_params(self.params)[0])
+            object.__setattr__(self, "network", Network())
+        self.network.check_stable(self.params)
         object.__setattr__(self, "dtype", torch_dtype(self.dtype, "dtype"))
         check_device("device", self.device)
         check_memory(self.params, 1, "paths")  # the noise tables (horizon), before any solve
@@ -100,7 +146,7 @@ class EnvSpec:
     def from_config(cls, cfg: EnvConfig, recommender: NominalRecommender | None = None) -> EnvSpec:
         """The spec of a validated ``env`` config."""
         return cls(cfg.params, cfg.dtype, cfg.device, cfg.max_reported_incidents, recommender,
-                   cfg.microstep)
+                   cfg.microstep, cfg.network())
 
 
 def make_env(
@@ -114,10 +160,12 @@ def make_env(
 ) -> TransformedEnv:
     """The simulator with the filter bank (zero when ``filters`` is False) and the policy
     observation."""
-    if not isinstance(spec, EnvSpec):
-        raise TypeError(
-            f"make_env takes an EnvSpec, got {type(spec).__name__}; e.g. "
-            "make_env(EnvSpec(ModelParams(...)), batch_size, initial_regime)"
+    _check_spec(spec, "make_env")
+    if spec.network.agents > 1:
+        raise ValueError(
+            f"make_env builds the single-agent env; env.agents={spec.network.agents} is a "
+            "network: use make_network_env (this entry point runs one agent: allowed "
+            "env.agents=1)"
         )
     base = TurbulentOversightEnv(
         spec.params,
@@ -135,3 +183,55 @@ def make_env(
         HawkesFilterBank(spec.params.filter_rates, enabled=filters), PolicyObservation()
     )
     return TransformedEnv(base, transforms)
+
+
+def make_network_env(
+    spec: EnvSpec,
+    batch_size: int,
+    initial_regime: str | int | torch.Tensor,
+    *,
+    filters: bool = True,
+    path_ids: torch.Tensor | None = None,
+    seed: int = 0,
+) -> TransformedEnv:
+    """The network env of ``spec.network`` with the filter bank of every agent (zero when
+    ``filters`` is False) and every agent's 46-number observation ``("agents",
+    "observation")``; one agent's is the single-agent env's observation.
+
+    Examples:
+        >>> spec = EnvSpec(network=Network(agents=3, supervisors=1))
+        >>> env = make_network_env(spec, 8, "split", seed=0)
+        >>> env.reset()["agents", "observation"].shape
+        torch.Size([8, 3, 46])
+    """
+    _check_spec(spec, "make_network_env")
+    base = NetworkOversightEnv(
+        spec.params,
+        spec.network,
+        batch_size=batch_size,
+        initial_regime=initial_regime,
+        path_ids=path_ids,
+        seed=seed,
+        dtype=spec.dtype,
+        device=spec.device,
+        recommender=spec.recommender,
+        max_reported_incidents=spec.max_reported_incidents,
+        microstep=spec.microstep,
+    )
+    bank = HawkesFilterBank(
+        spec.params.filter_rates,
+        ages_key=(GROUP, "incident_ages"),
+        mask_key=(GROUP, "incident_mask"),
+        time_key=(GROUP, "t"),
+        out_key=(GROUP, "filters"),
+        enabled=filters,
+    )
+    return TransformedEnv(base, Compose(bank, PolicyObservation(group=GROUP)))
+
+
+def _check_spec(spec, name: str) -> None:
+    if not isinstance(spec, EnvSpec):
+        raise TypeError(
+            f"{name} takes an EnvSpec, got {type(spec).__name__}; e.g. "
+            f"{name}(EnvSpec(ModelParams(...)), batch_size, initial_regime)"
+        )

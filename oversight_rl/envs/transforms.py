@@ -142,7 +142,7 @@ class HawkesFilterBank(Transform):
         if previous is None or not self.enabled:
             return tensordict_reset.set(self.out_key, zeros)
         reset = _get_reset("_reset", tensordict)
-        keep = ~reset.reshape(*reset.shape[: ages.dim() - 2], 1, 1)
+        keep = ~reset.reshape(*reset.shape, *([1] * (ages.dim() - reset.dim())))
         return tensordict_reset.set(self.out_key, torch.where(keep, previous, zeros))
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
@@ -179,22 +179,32 @@ class PolicyObservation(Transform):
         in_keys: the pieces, in order (the defaults match :class:`TurbulentOversightEnv` with a
             :class:`HawkesFilterBank` in front).
         out_key: the observation key.
+        group: a sub-tensordict that holds the pieces and receives the observation, with its
+            own batch dimensions (``"agents"``: one observation per agent of a network env).
     """
 
     DEFAULT_KEYS = ("t", "quality", "regime", "filters", "incident_counts", "recommendation")
 
-    def __init__(self, in_keys: Sequence[str] = DEFAULT_KEYS, out_key: str = "observation"):
-        super().__init__(in_keys=list(in_keys), out_keys=[out_key])
+    def __init__(
+        self,
+        in_keys: Sequence[str] = DEFAULT_KEYS,
+        out_key: str = "observation",
+        group: str | None = None,
+    ):
+        def key(name):
+            return name if group is None else (group, name)
 
-    def _pieces(self, tensordict: TensorDictBase, batch_dims: int) -> torch.Tensor:
+        super().__init__(in_keys=[key(k) for k in in_keys], out_keys=[key(out_key)])
+        self.group = group
+
+    def _pieces(self, tensordict: TensorDictBase) -> torch.Tensor:
+        batch_dims = (tensordict if self.group is None else tensordict.get(self.group)).batch_dims
         values = [tensordict.get(key) for key in self.in_keys]
         dtype = next(v.dtype for v in values if v.is_floating_point())
         return torch.cat([v.flatten(batch_dims).to(dtype) for v in values], dim=-1)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        return next_tensordict.set(
-            self.out_keys[0], self._pieces(next_tensordict, next_tensordict.batch_dims)
-        )
+        return next_tensordict.set(self.out_keys[0], self._pieces(next_tensordict))
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
@@ -205,7 +215,7 @@ class PolicyObservation(Transform):
         return self._call(tensordict)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
-        batch = observation_spec.shape
+        batch = (observation_spec if self.group is None else observation_spec[self.group]).shape
         size, dtype = 0, None
         for key in self.in_keys:
             spec = observation_spec[key]

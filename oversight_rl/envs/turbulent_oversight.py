@@ -38,6 +38,49 @@ def reward_without_terminal(
     return components.index_select(-1, keep).sum(-1, keepdim=True)
 
 
+def check_action(
+    action: torch.Tensor,
+    shape: tuple[int, ...],
+    box: tuple[torch.Tensor, torch.Tensor],
+    dtype: torch.dtype,
+) -> torch.Tensor:
+    """The action as the simulator takes it, or an error naming what is wrong with it.
+
+    Only floating-point actions are accepted (a bool or integer tensor is refused with its
+    dtype named, never cast: ``(a, e, nu)`` are real numbers); another floating dtype is
+    cast to ``dtype``. An action that requires a gradient is detached (the simulator is not
+    differentiable). Values outside the box ``(low [3], high [3])`` raise ``ValueError``.
+    """
+    if not torch.is_tensor(action):
+        raise TypeError(f"action must be a torch tensor of (a, e, nu), got {type(action).__name__}")
+    if not action.dtype.is_floating_point:
+        raise TypeError(
+            f"action has dtype {action.dtype}; allowed: a floating-point tensor "
+            f"(the env's dtype is {dtype}) of the physical controls (a, e, nu)"
+        )
+    if tuple(action.shape) != tuple(shape):
+        raise ValueError(
+            f"action has shape {tuple(action.shape)}; allowed: {tuple(shape)} "
+            "(one (a, e, nu) per path)"
+        )
+    action = action.detach().to(dtype)
+    low, high = box
+    # elementwise comparisons, not torch.aminmax: aminmax opens an OpenMP parallel region
+    # even for one path, a thread wake-up per step (milliseconds on a busy machine)
+    inside = (action >= low) & (action <= high)  # NaN compares False: flagged too
+    if not bool(inside.all()):
+        bad = ~inside.reshape(-1, 3)
+        column = int(bad.any(0).nonzero()[0])
+        values = action.reshape(-1, 3)[..., column][bad[..., column]]
+        raise ValueError(
+            f"action component {column} ({ACTION_FIELDS[column]}) out of its box "
+            f"[{float(low[column]):.9g}, {float(high[column]):.9g}] on "
+            f"{int(bad[..., column].sum())} path(s), e.g. {float(values[0])!r}; the env does "
+            "not clip actions"
+        )
+    return action
+
+
 class TurbulentOversightEnv(EnvBase):
     """Batched simulator of human oversight of a turbulent AI (docs/model.md section 2 to 5).
 
@@ -232,42 +275,8 @@ class TurbulentOversightEnv(EnvBase):
 
     # ------------------------------------------------------------------ helpers
     def _check_action(self, action: torch.Tensor) -> torch.Tensor:
-        """The action as the simulator takes it, or an error naming what is wrong with it.
-
-        Only floating-point actions are accepted (a bool or integer tensor is refused with its
-        dtype named, never cast: ``(a, e, nu)`` are real numbers); another floating dtype is
-        cast to the env's. An action that requires a gradient is detached (the simulator is not
-        differentiable). Values outside the action box raise ``ValueError``.
-        """
-        if not torch.is_tensor(action):
-            raise TypeError(f"action must be a torch tensor of (a, e, nu), got {type(action).__name__}")
-        if not action.dtype.is_floating_point:
-            raise TypeError(
-                f"action has dtype {action.dtype}; allowed: a floating-point tensor "
-                f"(the env's dtype is {self.dtype}) of the physical controls (a, e, nu)"
-            )
-        if tuple(action.shape) != (*self.batch_size, 3):
-            raise ValueError(
-                f"action has shape {tuple(action.shape)}; allowed: {(*self.batch_size, 3)} "
-                "(one (a, e, nu) per path)"
-            )
-        action = action.detach().to(self.dtype)
-        spec = self.action_spec
-        low, high = self._action_box
-        # elementwise comparisons, not torch.aminmax: aminmax opens an OpenMP parallel region
-        # even for one path, a thread wake-up per step (milliseconds on a busy machine)
-        inside = (action >= low) & (action <= high)  # NaN compares False: flagged too
-        if not bool(inside.all()):
-            bad = ~inside
-            column = int(bad.any(0).nonzero()[0])
-            lo, hi = float(spec.space.low[..., column].min()), float(spec.space.high[..., column].max())
-            values = action[..., column][bad[..., column]]
-            raise ValueError(
-                f"action component {column} ({ACTION_FIELDS[column]}) out of its box "
-                f"[{lo:.9g}, {hi:.9g}] on {int(bad[..., column].sum())} path(s), e.g. "
-                f"{float(values[0])!r}; the env does not clip actions"
-            )
-        return action
+        """The action as the simulator takes it (see :func:`check_action`)."""
+        return check_action(action, (*self.batch_size, 3), self._action_box, self.dtype)
 
     def _observation(self, state: SimState, outcome) -> TensorDictBase:
         n, dtype, sim = self.batch_size, self.dtype, self.sim

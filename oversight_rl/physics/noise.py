@@ -30,6 +30,7 @@ MICROSTEP_DRAWS = 6
 CANDIDATE_DRAWS = 3
 _KEY_SALT = 0x9E3779B9
 _CANDIDATE_OFFSET = 0x68E31DA4
+_AGENT_SALT = 0x2545F491
 _M1 = -2048144789  # 0x85EBCA6B as a signed int32
 _M2 = -1028477387  # 0xC2B2AE35 as a signed int32
 
@@ -115,6 +116,16 @@ class CommonNoise:
         seed_key = fmix32(as_int32(seed ^ _KEY_SALT)).to(path_ids.device)
         key = fmix32(as_int32(path_ids) ^ seed_key)
         return fmix32(key ^ as_int32(episodes).to(path_ids.device))
+
+    @staticmethod
+    def agent_keys(keys: torch.Tensor, agents: torch.Tensor) -> torch.Tensor:
+        """The keys of agent ``agents[p]`` of the paths with keys ``keys[p]``.
+
+        Agent 0 keeps the path's key, so that its streams are the single-agent streams; agent
+        ``i > 0`` hashes the key with ``i``."""
+        agents = agents.to(keys.device)
+        salted = fmix32(as_int32(agents.long() ^ _AGENT_SALT).to(keys.device))
+        return torch.where(agents == 0, keys, fmix32(keys ^ salted))
 
     def microstep_hashes(
         self, keys: torch.Tensor, first_microstep: torch.Tensor, count: int

@@ -18,11 +18,13 @@ import warnings
 import weakref
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 from scipy.stats import poisson
 
 from oversight_rl.physics import compiled
 from oversight_rl.physics.kernel import fit_kernel
+from oversight_rl.physics.network import Network
 from oversight_rl.physics.noise import CommonNoise, box_muller, hash_to_uniform
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
@@ -132,6 +134,7 @@ class IntervalOutcome:
     human_effort: torch.Tensor  # int 1{I=0} e dt over the interval
     switches: torch.Tensor  # realised switches in the interval
     intensity: torch.Tensor  # [n, 2] lambda at the interval end (with the committed effort)
+    refused: torch.Tensor  # take-overs refused for want of a free supervisor
 
     @property
     def reward(self) -> torch.Tensor:
@@ -150,7 +153,12 @@ class Simulator:
             interval; a path with more incidents in one interval is flagged invalid.
         microstep: ``"eager"`` (the reference, vectorised over paths, any device and dtype) or
             ``"compiled"`` (the same interval compiled per path with numba, float32 on the
-            CPU; equal to rounding, see :mod:`oversight_rl.physics.compiled`).
+            CPU; equal to rounding, see :mod:`oversight_rl.physics.compiled`; one agent only).
+        network: the agents, supervisors, coupling and per-agent multipliers
+            (:class:`~oversight_rl.physics.network.Network`); None is one agent, the
+            single-agent model. With ``N`` agents every per-path tensor of the state has
+            ``n N`` rows, path-major (row ``p N + i`` is agent ``i`` of path ``p``), and agent
+            ``i``'s noise streams are keyed by ``i`` (agent 0's are the single-agent streams).
 
     Examples:
         >>> sim = Simulator(ModelParams())
@@ -169,15 +177,20 @@ class Simulator:
         device: torch.device | str = "cpu",
         max_reported_incidents: int = 8,
         microstep: str = "eager",
+        network: Network | None = None,
     ) -> None:
         if dtype not in (torch.float32, torch.float64):
             raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         if max_reported_incidents < 1:
             raise ValueError(f"max_reported_incidents must be >= 1, got {max_reported_incidents}")
-        self.params = p = params
+        self.network = network if network is not None else Network()
+        self.agents = self.network.agents
+        self.agent_params = self.network.agent_params(params)  # refuses an explosive network
+        # one agent runs on its own parameters (the multipliers applied): the single-agent model
+        self.params = p = self.agent_params[0] if self.agents == 1 else params
         self.dtype, self.device = dtype, torch.device(device)
         self.recommender = recommender if recommender is not None else NominalRecommender(p)
-        if not self.recommender.solves(p):
+        if not all(self.recommender.solves(q) for q in self.agent_params):
             raise ValueError(
                 "the recommender was solved for other parameters (horizon, dynamics, rewards, "
                 "AI cost or QV penalty differ); pass NominalRecommender(params) or None"
@@ -185,10 +198,16 @@ class Simulator:
         self.max_reported_incidents = int(max_reported_incidents)
         if microstep not in MICROSTEPS:
             raise ValueError(f"microstep={microstep!r} is not supported; allowed: {MICROSTEPS}")
+        if microstep == "compiled" and self.agents > 1:
+            raise ValueError(
+                f"microstep='compiled' simulates one agent; allowed with agents={self.agents}: "
+                "microstep='eager'"
+            )
         self.microstep = microstep
-        if p.branching_ratio >= 1.0:
+        ratio = self.network.branching_ratio(p)
+        if ratio >= 1.0:
             warnings.warn(
-                f"branching ratio {p.branching_ratio:.4g} >= 1: the incident process is "
+                f"branching ratio {ratio:.4g} >= 1: the incident process is "
                 "explosive; expect paths flagged invalid (thinning bound)",
                 RuntimeWarning,
                 stacklevel=2,
@@ -209,8 +228,26 @@ class Simulator:
         # layout of the filters is [channel, filter, path]
         self.filter_index = torch.arange(len(active), device=self.device)[None, :]
         self.kernel_weights = t(self.kernel.weights[active])[:, None]
-        self.excitation_cols = t(p.excitation_matrix)[:, :, None]  # A_ij as [i, j, 1]
-        self.baseline = t(p.baseline)
+        net = self.network
+        self.supervisors = net.supervisors
+        self.capacity_binds = net.supervisors < net.agents
+        self.coupling = net.coupling if net.coupled else 0.0
+        self.adjacency = t(net.adjacency)[None, None]  # G_ij as [1, 1, i, j]
+        agents = self.agent_params
+        self._shared = _AgentConstants(  # every agent's (identical agents) or agent-major
+            baseline=t(np.array([q.baseline for q in agents]).T),  # [2, N]
+            excitation_cols=t(np.stack([q.excitation_matrix for q in agents], -1)),  # [2, 2, N]
+            human_fixed_cost=t([q.human_fixed_cost_scaled for q in agents]),
+            switch_fee=t([q.switch_fee_scaled for q in agents]),
+        )
+        if net.identical:  # the constants of one agent, broadcast over the rows
+            self._shared = _AgentConstants(
+                baseline=self._shared.baseline[:, :1],
+                excitation_cols=self._shared.excitation_cols[..., :1],
+                human_fixed_cost=agents[0].human_fixed_cost_scaled,
+                switch_fee=agents[0].switch_fee_scaled,
+            )
+        self._per_rows: dict[int, _AgentConstants] = {}
         self.ai_keep_effort = t(1.0 - p.ai_effort)
         self.mark_low = t([p.state_mark_low, p.action_mark_low])
         self.mark_width = t(
@@ -230,6 +267,24 @@ class Simulator:
         self.switch_cdf = t(poisson.cdf(ks.numpy(), p.switch_thinning_bound * dt))
         self._compiled = compiled.CompiledInterval(self) if microstep == "compiled" else None
 
+    def constants(self, rows: int) -> _AgentConstants:
+        """The per-agent constants laid out for ``rows`` state rows (broadcast when the agents
+        are identical)."""
+        shared = self._shared
+        if isinstance(shared.switch_fee, float):
+            return shared
+        if rows not in self._per_rows:
+            if rows % self.agents:
+                raise ValueError(f"{rows} rows are not a whole number of {self.agents} agents")
+            n = rows // self.agents
+            self._per_rows[rows] = _AgentConstants(
+                baseline=shared.baseline.repeat(1, n),
+                excitation_cols=shared.excitation_cols.repeat(1, 1, n),
+                human_fixed_cost=shared.human_fixed_cost.repeat(n),
+                switch_fee=shared.switch_fee.repeat(n),
+            )
+        return self._per_rows[rows]
+
     # ------------------------------------------------------------------ state
     def initial_state(
         self,
@@ -238,10 +293,29 @@ class Simulator:
         seed: int,
         episode: torch.Tensor | None = None,
     ) -> SimState:
-        """Fresh paths at ``t = 0`` in their initial regimes."""
-        p, n = self.params, path_ids.shape[0]
+        """Fresh paths at ``t = 0`` in their initial regimes.
+
+        With ``N`` agents, ``initial_regime`` is ``[n, N]`` (or ``[n N]`` rows) and at most
+        ``supervisors`` agents of a path may start Human; ``path_ids`` and ``episode`` stay
+        per path ``[n]``."""
+        N = self.agents
         if episode is None:
-            episode = torch.zeros(n, dtype=torch.long, device=self.device)
+            episode = torch.zeros(path_ids.shape[0], dtype=torch.long, device=self.device)
+        initial_regime = initial_regime.reshape(-1)
+        if initial_regime.numel() != path_ids.shape[0] * N:
+            raise ValueError(
+                f"initial_regime has {initial_regime.numel()} entries; allowed: one per agent "
+                f"and path ({path_ids.shape[0]} x {N})"
+            )
+        humans = (initial_regime.view(-1, N) == HUMAN).sum(-1)
+        if bool((humans > self.supervisors).any()):
+            raise ValueError(
+                f"initial_regime puts {int(humans.max())} agents of a path in the Human regime; "
+                f"allowed: at most supervisors={self.supervisors}"
+            )
+        agent = torch.arange(N, device=self.device).repeat(path_ids.shape[0])
+        path_ids, episode = path_ids.repeat_interleave(N), episode.repeat_interleave(N)
+        p, n = self.params, path_ids.shape[0]
         zeros = torch.zeros(n, dtype=self.dtype, device=self.device)
         x = zeros + p.x0
         r = zeros + p.r0
@@ -255,25 +329,34 @@ class Simulator:
             qv=zeros,
             microstep=torch.zeros(n, dtype=torch.long, device=self.device),
             episode=episode,
-            key=self.noise.path_keys(seed, path_ids.to(self.device), episode),
+            key=self.noise.agent_keys(
+                self.noise.path_keys(seed, path_ids.to(self.device), episode.to(self.device)),
+                agent,
+            ),
             invalid=torch.zeros(n, dtype=torch.bool, device=self.device),
         )
 
     def drive(self, z: torch.Tensor) -> torch.Tensor:
-        """``sum_j A_ij H^j`` ``[2, n]`` from the active filters in loop layout ``[2, K, n]``.
+        """``sum_l A_kl (H^l + c sum_j G_ij H^{j,l})`` ``[2, n]`` from the active filters in
+        loop layout ``[2, K, n]`` (agent ``i`` of each row; the cross term only when coupled).
 
         Elementwise products and sums over the small dimensions rather than BLAS products,
         whose rounding can depend on the batch size: a path's numbers must not depend on its
         neighbours.
         """
-        excitation = (z * self.kernel_weights).sum(1)  # H^j, [2, n]
-        return (excitation * self.excitation_cols).sum(1)
+        excitation = (z * self.kernel_weights).sum(1)  # H^l, [2, n]
+        if self.coupling:
+            own = excitation.view(2, -1, 1, self.agents)  # [l, path, 1, j]
+            cross = (own * self.adjacency).sum(-1).view(2, -1)  # sum_j G_ij H^{j,l}
+            excitation = excitation + self.coupling * cross
+        return (excitation * self.constants(z.shape[-1]).excitation_cols).sum(1)
 
     def intensity(self, z: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
-        """``lambda^i = mu_i + (1 - e_bar) sum_j A_ij H^j`` ``[n, 2]`` for the filters ``z``
-        ``[n, 2, K]`` and the effective effort ``e_bar``."""
+        """``lambda^k = mu_k + (1 - e_bar) * drive`` ``[n, 2]`` for the filters ``z``
+        ``[n, 2, K]`` and the effective effort ``e_bar`` (see :meth:`drive`)."""
         drive = self.drive(z.permute(1, 2, 0))
-        return torch.addcmul(self.baseline[:, None], 1.0 - effort, drive).T
+        baseline = self.constants(z.shape[0]).baseline
+        return torch.addcmul(baseline, 1.0 - effort, drive).T
 
     def effective_effort(self, regime: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
         return torch.where(regime == HUMAN, effort, self.params.ai_effort)
@@ -319,6 +402,7 @@ class Simulator:
             human_effort=steps.human_time * e,
             switches=steps.switches,
             intensity=steps.intensity,
+            refused=torch.zeros_like(steps.switches) if steps.refused is None else steps.refused,
         )
         return new_state, outcome
 
@@ -347,18 +431,19 @@ class Simulator:
         humans, a_hats = steps.humans, steps.a_hats
         diffusion_qv = steps.variances.sum(0) * dt
         human_time = humans.sum(0) * dt
-        switches = noise.flips.sum(0).to(self.dtype)
+        switches = steps.flips.sum(0).to(self.dtype)
+        const = self.constants(n)
         terminal = state.microstep + J >= self.steps_per_episode
         eta_half = 0.5 * p.qv_penalty
         components = torch.stack(
             [
                 p.running_reward(steps.xs).sum(0) * dt,
                 torch.where(terminal, p.terminal_reward(x), torch.zeros_like(x)),
-                -(p.human_fixed_cost_scaled + p.human_action_cost * a * a
+                -(const.human_fixed_cost + p.human_action_cost * a * a
                   + p.human_effort_cost * e * e) * human_time,
                 -((1.0 - humans) * (p.ai_fixed_cost + a_hats * a_hats)).sum(0) * dt,
                 -(0.5 * p.switch_rate_cost) * nu * nu * (J * dt),
-                -p.switch_fee_scaled * switches,
+                -const.switch_fee * switches,
                 -eta_half * diffusion_qv,
                 -eta_half * jump_qv,
             ],
@@ -377,6 +462,7 @@ class Simulator:
             incident_ages=ages,
             incident_mask=mask,
             invalid=noise.overflow | broke_bound | overflow,
+            refused=steps.refused,
         )
 
     def _microsteps_eager(
@@ -395,13 +481,15 @@ class Simulator:
         x, r, recommendation = state.x, state.r, state.recommendation
         z = state.z.permute(1, 2, 0).contiguous()  # loop layout [channel, filter, path]
         human = (state.regime == HUMAN).to(self.dtype)
+        baseline = self.constants(n).baseline
         humans, a_hats, variances, xs, lam_max, accepted = [], [], [], [], None, []
+        flips, refused = [], torch.zeros(n, dtype=self.dtype, device=self.device)
         for j in range(J):
             a_hat = recommendation.clamp(0.0, p.action_max)
             alpha_drift = torch.lerp(a_hat * self.x_drift_gain, human_drift, human)
             sigma = torch.lerp(a_hat, a, human).mul_(p.sigma1).add_(p.sigma0)
             keep = torch.lerp(self.ai_keep_effort, keep_effort, human)
-            lam = torch.addcmul(self.baseline[:, None], keep, self.drive(z))  # [2, n]
+            lam = torch.addcmul(baseline, keep, self.drive(z))  # [2, n]
             lam_max = lam if lam_max is None else torch.maximum(lam_max, lam)
             big_l = lam[0] + lam[1]
             gamma = (big_l / (big_l + 1.0)).mul_(p.gamma1).add_(p.gamma0)
@@ -429,7 +517,12 @@ class Simulator:
                 )
                 accepted.append(hit)
             x, r = y[0], y[1]
-            human = torch.where(noise.flips[j], 1.0 - human, human)
+            flip = noise.flips[j]
+            if self.capacity_binds:
+                flip, refusals = self.capacity_rule(flip, human)
+                refused = refused + refusals
+            flips.append(flip)
+            human = torch.where(flip, 1.0 - human, human)
             recommendation = lookup.action(j, x).add_(r)
         return _MicrostepResult(
             x=x,
@@ -443,7 +536,25 @@ class Simulator:
             xs=torch.stack(xs),
             lam_max=lam_max,
             hits=torch.cat(accepted) if accepted else cand.path[:0],
+            flips=torch.stack(flips),
+            refused=refused if self.capacity_binds else None,
         )
+
+    def capacity_rule(
+        self, flips: torch.Tensor, human: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The capacity rule at a microstep's end: the realised flips ``[n]`` and the refused
+        take-overs ``[n]`` (float) of the accepted switch candidates ``flips``.
+
+        Hand-backs (Human -> AI) are never refused and free their supervisors first; then the
+        take-overs (AI -> Human) are granted in agent order while a supervisor is free. A
+        refused take-over flips nothing (and so costs no fee)."""
+        flips, is_human = flips.view(-1, self.agents), human.view(-1, self.agents) > 0.5
+        hand_back, take_over = flips & is_human, flips & ~is_human
+        free = self.supervisors - (is_human & ~hand_back).sum(-1, keepdim=True)
+        granted = take_over & (take_over.cumsum(-1) <= free)
+        refused = (take_over & ~granted).view(-1).to(self.dtype)
+        return (hand_back | granted).view(-1), refused
 
     # ------------------------------------------------------------------ noise of an interval
     def noise_draws(self, state: SimState, nu: torch.Tensor) -> _IntervalNoise:
@@ -564,6 +675,7 @@ class IntervalSteps(_IntervalEnd):
     incident_ages: torch.Tensor  # [n, 2, S] ages at the interval end, 0 where masked
     incident_mask: torch.Tensor  # [n, 2, S]
     invalid: torch.Tensor  # [n] the interval broke the thinning bound or a capacity
+    refused: torch.Tensor | None = None  # [n] refused take-overs (None: the capacity never binds)
 
 
 @dataclass
@@ -576,6 +688,19 @@ class _MicrostepResult(_IntervalEnd):
     xs: torch.Tensor  # [J, n] X at the start of each microstep
     lam_max: torch.Tensor  # [2, n] largest intensity over the microsteps
     hits: torch.Tensor  # indices of the accepted candidates, in microstep order
+    flips: torch.Tensor  # [J, n] realised regime flips at the microstep ends
+    refused: torch.Tensor | None  # [n] refused take-overs (None: the capacity never binds)
+
+
+@dataclass
+class _AgentConstants:
+    """The constants that the per-agent multipliers change, laid out for the state rows (or
+    broadcast over them when the agents are identical)."""
+
+    baseline: torch.Tensor  # [2, rows or 1] mu
+    excitation_cols: torch.Tensor  # [2, 2, rows or 1] A_kl
+    human_fixed_cost: torch.Tensor | float  # [rows] or one value: s_c k0
+    switch_fee: torch.Tensor | float  # [rows] or one value: s_K chi
 
 
 @dataclass
