@@ -204,7 +204,7 @@ class Simulator:
                 "microstep='eager'"
             )
         self.microstep = microstep
-        ratio = self.network.branching_ratio(p)
+        ratio = self.network.branching_ratio(params)
         if ratio >= 1.0:
             warnings.warn(
                 f"branching ratio {ratio:.4g} >= 1: the incident process is "
