@@ -1,0 +1,44 @@
+"""The README's Python examples run as written: the blocks of one file in order, in one namespace
+(a later block uses what an earlier one defined), in a fresh working folder. Only the budgets
+below are cut, so that the examples run in seconds; everything else is the text users copy."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# (text in the example, what the test runs instead): training budgets and path counts only
+FASTER = (
+    ("model.learn(2_359_296)", "model.learn(4096)"),
+    ("Evaluator(spec, paths=4096, seed=2024)", "Evaluator(spec, paths=64, seed=2024)"),
+    ("Evaluator(EnvSpec(), paths=4096, seed=2024)", "Evaluator(EnvSpec(), paths=64, seed=2024)"),
+)
+
+
+def python_blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+
+
+def _faster(block: str) -> str:
+    for text, instead in FASTER:
+        block = block.replace(text, instead)
+    return block
+
+
+def test_the_readme_has_examples():
+    assert len(python_blocks(ROOT / "README.md")) >= 3
+
+
+def test_the_readme_examples_run(tmp_path, monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {"__name__": "readme"}
+    for i, block in enumerate(python_blocks(ROOT / "README.md")):
+        exec(compile(_faster(block), f"README.md block {i + 1}", "exec"), namespace)
+    assert tuple(namespace["td"]["next", "observation"].shape) == (1024, 46)
+    components = namespace["td"]["next", "info", "reward_components"]
+    assert tuple(components.shape) == (1024, 8)
+    assert set(namespace["summary"]["ai_start"]["objective"]) >= {"mean", "ci_low", "ci_high"}
