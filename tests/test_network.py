@@ -5,7 +5,6 @@ discretised multivariate renewal equation, the branching ratio and bad input."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -366,16 +365,3 @@ def test_network_env_specs_filters_and_supervisors(recommender):
     start = env.base_env.initial_regime
     assert torch.equal(out["agents", "regime"][reset].squeeze(-1), start[reset])
 
-
-def test_readme_network_example_runs():
-    """The README's network example runs as written and its comments hold."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = readme.split("from oversight_rl.envs import EnvSpec, make_network_env", 1)[1]
-    code = "import torch\nfrom oversight_rl.envs import EnvSpec, make_network_env" + (
-        block.split("```", 1)[0])
-    scope: dict = {}
-    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 (the project's own README)
-    td = scope["td"]
-    assert td["agents", "observation"].shape == (64, 4, 46)
-    assert td["free_supervisors"].shape == (64, 1)
-    assert int(td["agents", "info", "refused"].sum()) > 0

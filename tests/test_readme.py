@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 # (text in the example, what the test runs instead): training budgets and path counts only
@@ -36,9 +37,21 @@ def test_the_readme_examples_run(tmp_path, monkeypatch):
     pytest.importorskip("stable_baselines3")
     monkeypatch.chdir(tmp_path)
     namespace: dict = {"__name__": "readme"}
+    seen: dict[str, dict] = {}  # what each example's comments promise, checked after it ran
     for i, block in enumerate(python_blocks(ROOT / "README.md")):
         exec(compile(_faster(block), f"README.md block {i + 1}", "exec"), namespace)
-    assert tuple(namespace["td"]["next", "observation"].shape) == (1024, 46)
-    components = namespace["td"]["next", "info", "reward_components"]
+        if "make_network_env(" in block:
+            seen["network"] = {"td": namespace["td"]}
+        elif "TurbulentOversightEnv(params" in block:
+            seen["env"] = {"td": namespace["td"]}
+    td = seen["env"]["td"]
+    assert tuple(td["next", "observation"].shape) == (1024, 46)
+    components = td["next", "info", "reward_components"]
     assert tuple(components.shape) == (1024, 8)
+    assert torch.allclose(components.sum(-1, keepdim=True), td["next", "reward"])
     assert set(namespace["summary"]["ai_start"]["objective"]) >= {"mean", "ci_low", "ci_high"}
+    net = seen["network"]["td"]
+    assert tuple(net["agents", "observation"].shape) == (64, 4, 46)
+    assert tuple(net["free_supervisors"].shape) == (64, 1)
+    assert tuple(net["agents", "info", "refused"].shape[:2]) == (64, 4)
+    assert int(net["agents", "info", "refused"].sum()) > 0  # nu = 2 for four agents, m = 1
