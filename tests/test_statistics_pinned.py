@@ -101,7 +101,7 @@ def test_wald_intervals_are_the_estimate_plus_minus_the_two_sided_quantile(fitte
     for i, name in enumerate(PARAMETERS):
         e = fit.estimates[name]
         assert e.se == pytest.approx(math.sqrt(fit.covariance[i, i]), rel=1e-12)
-        lower = BOUNDS[i][0]
+        lower = BOUNDS[name][0]
         assert e.low == pytest.approx(max(e.value - Z_90 * e.se, lower), rel=1e-12, abs=1e-15)
         assert e.high == pytest.approx(e.value + Z_90 * e.se, rel=1e-12)
         clamped += e.value - Z_90 * e.se < lower
@@ -133,8 +133,12 @@ def test_branching_ratio_intervals_are_the_delta_method_on_the_full_covariance(f
     assert b.se == pytest.approx(se, rel=1e-4)
     diagonal = math.sqrt(grad**2 @ np.diag(fit.covariance))
     assert abs(diagonal - se) > 0.05 * se  # the covariances change it
-    assert b.low == pytest.approx(b.value - Z_90 * b.se, rel=1e-12)
-    assert b.high == pytest.approx(b.value + Z_90 * b.se, rel=1e-12)
+    # the delta method on the log scale (a ratio is positive): value * exp(-+ z se / value),
+    # asymmetric about the value (the upper end farther), never below 0
+    spread = math.exp(Z_90 * b.se / b.value)
+    assert b.low == pytest.approx(b.value / spread, rel=1e-12)
+    assert b.high == pytest.approx(b.value * spread, rel=1e-12)
+    assert b.high - b.value > b.value - b.low > 0
 
 
 def test_the_spectral_radius_of_an_asymmetric_matrix():
