@@ -6,9 +6,9 @@ import importlib.util, statistics, sys, time
 import torch
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import step_mdp
-from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.evaluation.baselines import PureAIPolicy
 from oversight_rl.envs.factory import EnvSpec, make_env
-from oversight_rl.threads import use_threads
+from oversight_rl.physics.threads import use_threads
 
 def load(name, path):
     spec = importlib.util.spec_from_file_location(name, path)

@@ -2,10 +2,10 @@
 interleaved ABAB over 30 rounds of 100 calls; one thread. Prints the median ms per call."""
 import importlib.util, statistics, time
 import torch
-from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.evaluation.baselines import PureAIPolicy
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.envs import transforms as new_t
-from oversight_rl.analysis import stats as new_s
+from oversight_rl.evaluation import stats as new_s
 from torchrl.envs.utils import step_mdp
 
 def load(name, path):

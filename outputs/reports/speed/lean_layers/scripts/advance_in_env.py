@@ -1,7 +1,7 @@
 import sys, time, torch
-from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.evaluation.baselines import PureAIPolicy
 from oversight_rl.envs.factory import EnvSpec, make_env
-from oversight_rl.threads import use_threads
+from oversight_rl.physics.threads import use_threads
 k = int(sys.argv[1])
 use_threads(1, k)
 n = 4096

@@ -7,7 +7,7 @@ from torchrl.envs.transforms import Transform
 from torchrl.envs.utils import step_mdp
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
-from oversight_rl.analysis.baselines import PureAIPolicy
+from oversight_rl.evaluation.baselines import PureAIPolicy
 torch.set_num_threads(1)
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 4096
 decisions = 160

@@ -5,12 +5,12 @@ import oversight_rl  # first: its OpenMP wait policy (PASSIVE) applies
 from pathlib import Path
 import torch
 from hydra import compose, initialize_config_module
-from oversight_rl.config import register_configs
+from oversight_rl.app.store import register_configs
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
 from oversight_rl.algorithms.ppo import LOSS_KEYS
 
-from oversight_rl.threads import use_threads
+from oversight_rl.physics.threads import use_threads
 use_threads(sys.argv[1] if sys.argv[1] == "auto" else int(sys.argv[1]))
 register_configs()
 with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
