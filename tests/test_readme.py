@@ -20,7 +20,7 @@ FASTER = (
 
 
 def python_blocks(path: Path) -> list[str]:
-    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.DOTALL)
 
 
 def _faster(block: str) -> str:
@@ -39,7 +39,7 @@ def test_the_readme_examples_run(tmp_path, monkeypatch):
     namespace: dict = {"__name__": "readme"}
     seen: dict[str, dict] = {}  # what each example's comments promise, checked after it ran
     for i, block in enumerate(python_blocks(ROOT / "README.md")):
-        exec(compile(_faster(block), f"README.md block {i + 1}", "exec"), namespace)
+        exec(compile(_faster(block), f"README.md block {i + 1}", "exec"), namespace)  # noqa: S102 - the README's own examples
         if "make_network_env(" in block:
             seen["network"] = {"td": namespace["td"]}
         elif "TurbulentOversightEnv(params" in block:
@@ -55,3 +55,16 @@ def test_the_readme_examples_run(tmp_path, monkeypatch):
     assert tuple(net["free_supervisors"].shape) == (64, 1)
     assert tuple(net["agents", "info", "refused"].shape[:2]) == (64, 4)
     assert int(net["agents", "info", "refused"].sum()) > 0  # nu = 2 for four agents, m = 1
+
+
+def test_ci_runs_the_readmes_test_command():
+    """The README's two set-up commands: the first installs and trains, the second is what
+    ``.ci/run`` runs after its install (so CI checks what the README promises)."""
+    block = (ROOT / "README.md").read_text().split("```bash\n", 1)[1].split("```", 1)[0]
+    install, test = block.strip().splitlines()
+    assert install.startswith("python3 -m venv .venv && .venv/bin/pip install -e '.[dev]' && ")
+    assert install.endswith(".venv/bin/python -m oversight_rl.train")
+    ci = [ln for ln in (ROOT / ".ci" / "run").read_text().splitlines()
+          if ln and not ln.startswith("#")]
+    assert ci[-1] == test
+    assert "ruff check ." in test and "pytest" in test
