@@ -2,7 +2,8 @@
 
     python -m oversight_rl.calibrate example=incidents.csv     # writes the example log, exits
     python -m oversight_rl.calibrate data=incidents.csv
-    python -m oversight_rl.calibrate data=incidents.csv calibration.level=0.95 env.params.ai_effort=0.02
+    python -m oversight_rl.calibrate data=incidents.csv calibration.level=0.95
+    python -m oversight_rl.calibrate data=incidents.csv env.params.ai_effort=0.02
 
 The log's format is docs/calibration.md's. ``env.params`` is the model the likelihood uses (its
 kernel-fit grid, filter rates and AI-regime effort) and whose other parameters the calibrated

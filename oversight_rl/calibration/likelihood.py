@@ -5,11 +5,12 @@ autograd (docs/calibration.md):
     lambda^i(t) = mu_i + (1 - e_bar(t)) sum_j A_ij sum_k w_k Z^{k,j}(t)
 
 The kernel's weights ``w`` are the simulator's: the non-negative least-squares fit of the power
-law ``(1 + rho r)^(-beta)`` on the fixed filter rates (:func:`~oversight_rl.physics.kernel.fit_shape`).
-On the fit's active set the weights are the plain least-squares solution
-``w_active = pinv(D_active) phi(r; rho, beta)``, a smooth function of ``(rho, beta)``; that is
-the expression autograd differentiates (the active set itself is fixed locally, so the
-likelihood is continuous and smooth between the shapes where a weight enters or leaves it).
+law ``(1 + rho r)^(-beta)`` on the fixed filter rates
+(:func:`~oversight_rl.physics.kernel.fit_shape`). On the fit's active set the weights are the
+plain least-squares solution ``w_active = pinv(D_active) phi(r; rho, beta)``, a smooth function
+of ``(rho, beta)``; that is the expression autograd differentiates (the active set itself is
+fixed locally, so the likelihood is continuous and smooth between the shapes where a weight
+enters or leaves it).
 """
 
 from __future__ import annotations

@@ -293,7 +293,9 @@ class TurbulentOversightVectorEnv(VectorEnv):
         ((4,), dtype('bool'))
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {
+        "autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []
+    }
 
     def __init__(
         self,
@@ -340,7 +342,9 @@ class TurbulentOversightVectorEnv(VectorEnv):
             )
         super().reset(seed=None if seed is None else check_seed("seed", seed))
         if seed is not None or not self._seeded:
-            self._env.set_seed(int(seed) if seed is not None else int(self.np_random.integers(2**32)))
+            self._env.set_seed(
+                int(seed) if seed is not None else int(self.np_random.integers(2**32))
+            )
             self._seeded = True
         base = self._env.base_env
         reset = torch.as_tensor(mask, device=self._env.device)

@@ -67,7 +67,8 @@ def check_memory(params: ModelParams, paths: int, name: str, dtype: torch.dtype 
         >>> check_memory(ModelParams(), 200_000_000, "eval.paths", available=16 * 2**30)
         Traceback (most recent call last):
         ...
-        ValueError: eval.paths=200000000 needs about 2457.6 GB of memory (about 12 KB per path in float32), more than the 17.2 GB available; allowed: at most 1398084 paths here
+        ValueError: eval.paths=200000000 needs about 2457.6 GB of memory (about 12 KB per path in
+        float32), more than the 17.2 GB available; allowed: at most 1398084 paths here
     """
     available = available_bytes() if available is None else available
     if available is None:
@@ -101,7 +102,8 @@ def check_solve_memory(batch_size: int, available: int | None = None) -> None:
         >>> check_solve_memory(10**10, available=16 * 2**30)
         Traceback (most recent call last):
         ...
-        ValueError: solve.batch_size=10000000000 needs about 2621440.0 GB of memory (about 256 KB per collocation point), more than the 17.2 GB available; allowed: at most 65536 here
+        ValueError: solve.batch_size=10000000000 needs about 2621440.0 GB of memory (about 256 KB
+        per collocation point), more than the 17.2 GB available; allowed: at most 65536 here
     """
     available = available_bytes() if available is None else available
     if available is not None and batch_size * BYTES_PER_COLLOCATION_POINT > available:

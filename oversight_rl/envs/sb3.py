@@ -231,10 +231,14 @@ class SB3Policy(Policy):
         starts: the starts the policy is evaluated on.
     """
 
-    def __init__(self, model: Any, env: VecEnv, starts: Sequence[str] = ("ai_start", "human_start")):
+    def __init__(
+        self, model: Any, env: VecEnv, starts: Sequence[str] = ("ai_start", "human_start")
+    ):
         adapter = env.unwrapped
         if not isinstance(adapter, TurbulentOversightSB3VecEnv):
-            raise TypeError(f"env must wrap a TurbulentOversightSB3VecEnv, got {type(adapter).__name__}")
+            raise TypeError(
+                f"env must wrap a TurbulentOversightSB3VecEnv, got {type(adapter).__name__}"
+            )
         self.model, self.adapter, self.starts = model, adapter, tuple(starts)
         self.normalize = unwrap_vec_normalize(env)
 

@@ -105,7 +105,9 @@ class HawkesFilterBank(Transform):
             rates = ModelParams().filter_rates
         rates = torch.as_tensor(rates, dtype=torch.float64)
         if rates.ndim != 1 or rates.numel() == 0 or not bool((rates > 0).all()):
-            raise ValueError(f"rates must be a non-empty 1-D sequence of positive numbers, got {rates}")
+            raise ValueError(
+                f"rates must be a non-empty 1-D sequence of positive numbers, got {rates}"
+            )
         self.register_buffer("rates", rates)
         self.ages_key, self.mask_key, self.time_key, self.out_key = (
             ages_key, mask_key, time_key, out_key,
@@ -135,7 +137,9 @@ class HawkesFilterBank(Transform):
         )
         return next_tensordict.set(self.out_key, filters)
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         ages = tensordict_reset.get(self.ages_key)
         zeros = torch.zeros(self._shape(ages), dtype=ages.dtype, device=ages.device)
         previous = tensordict.get(self.out_key, default=None) if tensordict is not None else None
@@ -206,7 +210,9 @@ class PolicyObservation(Transform):
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         return next_tensordict.set(self.out_keys[0], self._pieces(next_tensordict))
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         return self._call(tensordict_reset)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

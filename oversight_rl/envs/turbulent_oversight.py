@@ -98,10 +98,10 @@ class TurbulentOversightEnv(EnvBase):
     channel, padded), and ``running_reward``: the part of the interval's reward without the
     terminal payoff ``g(X_T)`` (running benefit, operating costs, switching costs and fees, QV
     penalties; it equals ``reward`` except on an episode's last decision, 0 at a reset), for
-    learners that treat the terminal payoff apart (CT-DDPG). Under ``info`` (never for a learner): true ``intensity``, the
-    ``recommendation_error`` R, the quadratic variation ``qv``, the eight
-    ``reward_components`` (they sum to the reward), ``human_time``, ``human_effort`` and
-    ``switches`` of the interval, and ``invalid`` for paths that broke a simulator bound.
+    learners that treat the terminal payoff apart (CT-DDPG). Under ``info`` (never for a
+    learner): true ``intensity``, the ``recommendation_error`` R, the quadratic variation ``qv``,
+    the eight ``reward_components`` (they sum to the reward), ``human_time``, ``human_effort``
+    and ``switches`` of the interval, and ``invalid`` for paths that broke a simulator bound.
 
     Common random numbers: the noise of path ``i`` depends only on the seed (``set_seed``),
     ``path_ids[i]``, the number of episodes the path has started since the seed was set, and the
@@ -111,8 +111,9 @@ class TurbulentOversightEnv(EnvBase):
         params: model parameters (baseline if None).
         batch_size: number of paths.
         initial_regime: 0 or ``"human"``, 1 or ``"ai"``, ``"split"`` (first half Human, second
-            half AI) or a tensor of per-path regimes; each reset restores the path's assigned regime unless the
-            reset tensordict carries an ``initial_regime`` entry, which reassigns it.
+            half AI) or a tensor of per-path regimes; each reset restores the path's assigned
+            regime unless the reset tensordict carries an ``initial_regime`` entry, which
+            reassigns it.
         path_ids: the noise identities of the paths (``arange(batch_size)`` by default).
         seed: initial seed of the noise streams.
         dtype: float32 (default) or float64.
@@ -224,7 +225,8 @@ class TurbulentOversightEnv(EnvBase):
         # the per-path initial regime is observed and travels as state (as RewardSum's episode
         # reward does), so that a reset tensordict can reassign it through transforms
         self.state_spec = Composite(
-            initial_regime=self.observation_spec["initial_regime"].clone(), shape=n, device=self.device
+            initial_regime=self.observation_spec["initial_regime"].clone(), shape=n,
+            device=self.device,
         )
         flag = Categorical(2, shape=(*n, 1), dtype=torch.bool, device=self.device)
         self.done_spec = Composite(

@@ -79,7 +79,9 @@ def fit_shape(params: ModelParams, rho: float, beta: float) -> KernelFit:
     ``params`` (what :func:`fit_kernel` does for ``params``' own shape; the calibration asks it
     for the shapes its optimiser tries)."""
     points = round(params.horizon / params.kernel_fit_step) + 1
-    return _fit(float(rho), float(beta), params.horizon, points, tuple(params.filter_rates.tolist()))
+    return _fit(
+        float(rho), float(beta), params.horizon, points, tuple(params.filter_rates.tolist())
+    )
 
 
 def fit_design(params: ModelParams) -> tuple[np.ndarray, np.ndarray]:

@@ -157,7 +157,7 @@ def main() -> None:
             "install (pip install -e .); an installed package carries no docs/"
         )
     changed = update_document(path)
-    print(f"{path}: {'parameter table updated' if changed else 'parameter table already up to date'}")
+    print(f"{path}: parameter table {'updated' if changed else 'already up to date'}")
 
 
 if __name__ == "__main__":

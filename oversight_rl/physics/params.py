@@ -16,7 +16,8 @@ from dataclasses import asdict, dataclass, fields
 import numpy as np
 
 CHANNELS = ("state", "action")  # incident types S and A, in this order everywhere
-# the reward decomposition of docs/model.md section 8, signed so that the components sum to the reward
+# the reward decomposition of docs/model.md section 8, signed so that the components sum to the
+# reward
 REWARD_COMPONENTS = (
     "running_benefit",
     "terminal_benefit",
@@ -50,7 +51,8 @@ class ModelParams:
         >>> p.excitation_scale = 2.0
         Traceback (most recent call last):
         ...
-        dataclasses.FrozenInstanceError: ModelParams is frozen; use dataclasses.replace(params, excitation_scale=...), which checks the new value
+        dataclasses.FrozenInstanceError: ModelParams is frozen; use
+        dataclasses.replace(params, excitation_scale=...), which checks the new value
     """
 
     # time grid
@@ -149,8 +151,8 @@ class ModelParams:
         positive = (
             "horizon", "decision_interval", "microstep", "action_max", "effort_max",
             "switch_rate_max", "delta", "kernel_rho", "kernel_beta", "error_reversion",
-            "filter_rate_step", "kernel_fit_step", "incident_thinning_bound", "switch_thinning_bound",
-            "error_vol_half",
+            "filter_rate_step", "kernel_fit_step", "incident_thinning_bound",
+            "switch_thinning_bound", "error_vol_half",
         )  # fmt: skip
         non_negative = (
             "sigma0", "sigma1", "gamma0", "gamma1", "human_fixed_cost", "human_action_cost",
@@ -272,7 +274,8 @@ class ModelParams:
         if ratio >= 1.0:
             raise ValueError(
                 f"ModelParams: the branching ratio is {ratio:.4g} >= 1 (spectral radius of the "
-                f"excitation matrix {self.excitation_radius:.4g} x kernel integral 1/(rho (beta - 1)) with rho={self.kernel_rho}, "
+                f"excitation matrix {self.excitation_radius:.4g} x kernel integral "
+                f"1/(rho (beta - 1)) with rho={self.kernel_rho}, "
                 f"beta={self.kernel_beta}): the incident process is explosive and the paths "
                 "would break the thinning bound; allowed: branching ratio < 1 (0.5 at baseline; "
                 "allow_explosive=true to study the thinning bound)"

@@ -120,7 +120,8 @@ def _best_candidate(candidates, objective) -> np.ndarray:
 
 
 def greedy_action(p, q, params: ModelParams) -> np.ndarray:
-    """Maximiser of :func:`control_hamiltonian` over ``b in [0, action_max]`` (docs/model.md section 4).
+    """Maximiser of :func:`control_hamiltonian` over ``b in [0, action_max]`` (docs/model.md
+    section 4).
 
     Compares the endpoints and, where ``H`` is concave, the clipped stationary point
     ``(p + (q - eta) sigma0 sigma1) / (2 - (q - eta) sigma1^2)``.

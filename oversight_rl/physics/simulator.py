@@ -254,7 +254,8 @@ class Simulator:
         self.mark_width = t(
             [p.state_mark_high - p.state_mark_low, p.action_mark_high - p.action_mark_low]
         )
-        self.jump_decay_rate = t([p.delta, p.error_reversion])  # X jumps decay at delta, R at theta0
+        # X jumps decay at delta, R at theta0
+        self.jump_decay_rate = t([p.delta, p.error_reversion])
         self.x_decay = math.exp(-p.delta * dt)
         self.x_drift_gain = (1.0 - self.x_decay) / p.delta
         self.x_noise_scale = math.sqrt((1.0 - math.exp(-2.0 * p.delta * dt)) / (2.0 * p.delta))
@@ -601,7 +602,8 @@ class Simulator:
         if bool((counts > 1).any()):  # rare: several candidates in one cell
             counts = counts.clamp_(max=cap)
             source = torch.repeat_interleave(counts)
-            slot = torch.arange(len(source), device=self.device) - (counts.cumsum(0) - counts)[source]
+            cell_start = counts.cumsum(0) - counts
+            slot = torch.arange(len(source), device=self.device) - cell_start[source]
             j, path, channel = j[source], path[source], channel[source]
         microstep = state.microstep.index_select(0, path) + j
         row = (microstep * 2 + channel) * cap + slot
