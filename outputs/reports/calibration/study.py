@@ -275,7 +275,8 @@ def intervals(args) -> None:
 
 
 def model_logs(args) -> None:
-    """``replicate``'s records with the model's own discretised incidents: results/model_logs.csv."""
+    """``replicate``'s records with the model's own discretised incidents:
+    results/model_logs.csv."""
     tasks = [(c, n, r) for c in args.configs for n in args.sizes for r in range(args.reps)]
     _run_tasks(_model_logs, tasks, RESULTS / "model_logs.csv", ("config", "streams", "rep"),
                args.jobs, ["microstep"])
@@ -290,8 +291,8 @@ def multistart(args) -> None:
 
     from oversight_rl.calibration.fit import BOX, Maximiser
     from oversight_rl.calibration.likelihood import LogLikelihood, from_vector, to_vector
-    from oversight_rl.physics import ModelParams
     from oversight_rl.common.files import write_csv
+    from oversight_rl.physics import ModelParams
 
     torch.set_num_threads(1)
     out = []
@@ -357,7 +358,8 @@ def timing(args) -> None:
                        capture_output=True)
         wall = time.perf_counter() - start
         summary = json.loads((run / "summary.json").read_text())
-        out[name] = {"command": " ".join(["python", *command[1:]]), "wall_seconds": wall, "fit_seconds": summary["fit_seconds"],
+        out[name] = {"command": " ".join(["python", *command[1:]]), "wall_seconds": wall,
+                     "fit_seconds": summary["fit_seconds"],
                      "incidents": summary["log"]["incidents"],
                      "converged": summary["status"]["converged"],
                      "ks_p": {k: v["p_value"] for k, v in summary["goodness_of_fit"].items()}}
@@ -423,7 +425,8 @@ def summarise(args) -> None:
                     phi = np.array([r.get(f"{name}_profile_high", np.nan) for r in mine])
                     if np.isfinite(plo).any():  # the fits that had profiles
                         pc = float(np.mean((plo <= t) & (t <= phi)))
-                        s.update({"profile_coverage": pc, "profile_coverage_mc": _mc(pc, len(mine))})
+                        s.update({"profile_coverage": pc,
+                                  "profile_coverage_mc": _mc(pc, len(mine))})
                     stats.append(s)
                 ks = {k: np.array([r[f"ks_{k}_p"] for r in mine]) for k in ("state", "action")}
                 conv = np.mean([r["converged"] in (1.0, "True") for r in mine])

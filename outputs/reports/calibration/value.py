@@ -7,10 +7,12 @@ is the regret that estimation error costs, in the objective's units.
     python outputs/reports/calibration/value.py log --streams 200     # value/log_200.csv
     python -m oversight_rl.calibrate data=outputs/reports/calibration/value/log_200.csv \\
         calibration.microstep=0.01 hydra.run.dir=outputs/reports/calibration/value/calibration_200
-    python -m oversight_rl.train --config-dir outputs/reports/calibration/value/calibration_200/conf \\
+    python -m oversight_rl.train \\
+        --config-dir outputs/reports/calibration/value/calibration_200/conf \\
         env=calibrated seed=0 progress=false eval.progress=false \\
         hydra.run.dir=<a training folder>
-    python outputs/reports/calibration/value.py compare --fitted <that training folder> --streams 200
+    python outputs/reports/calibration/value.py compare --fitted <that training folder> \\
+        --streams 200
 
 The log is simulated in the true world under the validation's supervision schedule (study.py);
 ``calibration.microstep=0.01`` fits the simulator's exact discretised likelihood, so that the

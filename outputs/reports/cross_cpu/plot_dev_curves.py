@@ -25,7 +25,8 @@ def curve(path: Path) -> tuple[list[float], list[float]]:
 
 fig, ax = plt.subplots(figsize=(7, 4.2))
 for i, path in enumerate(sorted((reports / "seeds" / "runs").glob("*/dev_eval.csv"))):
-    ax.plot(*curve(path), color="0.75", lw=1, label="seeds 10-14 (AMD EPYC, AVX2)" if i == 0 else None)
+    ax.plot(*curve(path), color="0.75", lw=1,
+            label="seeds 10-14 (AMD EPYC, AVX2)" if i == 0 else None)
 ax.plot(*curve(reports / "hawkes_ppo" / "metrics" / "eval.csv"), color="C0", lw=2,
         label="seed 0, AMD EPYC (AVX2): the committed report")
 ax.plot(*curve(here / "xeon_main_job" / "metrics" / "eval.csv"), color="C3", lw=2, ls="--",

@@ -17,9 +17,9 @@ import csv
 import sys
 from pathlib import Path
 
-from oversight_rl.runs.record import RunRecord
-
 import matplotlib
+
+from oversight_rl.runs.record import RunRecord
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

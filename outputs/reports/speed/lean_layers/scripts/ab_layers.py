@@ -2,13 +2,19 @@
 microsteps: the env and transforms of b8f6b13 (loaded from its worktree) against the working
 tree's, one full horizon each, alternating 12 times; plus layer (a), the raw simulator, which
 both share. One torch thread, the compiled kernel on 2."""
-import importlib.util, statistics, sys, time
+import importlib.util
+import statistics
+import sys
+import time
+
 import torch
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import step_mdp
-from oversight_rl.evaluation.baselines import PureAIPolicy
+
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.baselines import PureAIPolicy
 from oversight_rl.physics.threads import use_threads
+
 
 def load(name, path):
     spec = importlib.util.spec_from_file_location(name, path)
@@ -46,7 +52,8 @@ def raw(env):
     return time.perf_counter() - t0
 
 _, a = horizon(old, step_mdp); _, b = horizon(new, new.step_mdp)
-same = all(torch.equal(a[k], b[k]) for k in ("observation", "filters", "quality", "incident_counts"))
+same = all(torch.equal(a[k], b[k])
+           for k in ("observation", "filters", "quality", "incident_counts"))
 print(f"{n} paths, {decisions} decisions; the same final observation bit for bit: {same}")
 t = {"before (c)": [], "after (c)": [], "(a) raw": []}
 for _ in range(12):
@@ -56,6 +63,7 @@ for _ in range(12):
 raw_med = statistics.median(t["(a) raw"])
 for k, v in t.items():
     med = statistics.median(v)
-    extra = "" if k == "(a) raw" else f"   layers {med - raw_med:.3f} s = +{100 * (med - raw_med) / raw_med:.0f}% of (a)"
+    extra = "" if k == "(a) raw" else (f"   layers {med - raw_med:.3f} s = "
+                                       f"+{100 * (med - raw_med) / raw_med:.0f}% of (a)")
     print(f"{k:<11} median {med:.3f} s per horizon (min {min(v):.3f}), "
           f"{n * decisions * 5 / med / 1e6:.2f} M path-microsteps/s{extra}")

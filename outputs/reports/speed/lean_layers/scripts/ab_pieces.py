@@ -1,12 +1,17 @@
 """In-process A/B of the changed pieces at 4,096 paths (old code loaded from the b8f6b13 worktree),
 interleaved ABAB over 30 rounds of 100 calls; one thread. Prints the median ms per call."""
-import importlib.util, statistics, time
+import importlib.util
+import statistics
+import time
+
 import torch
-from oversight_rl.evaluation.baselines import PureAIPolicy
-from oversight_rl.envs.factory import EnvSpec, make_env
-from oversight_rl.envs import transforms as new_t
-from oversight_rl.evaluation import stats as new_s
 from torchrl.envs.utils import step_mdp
+
+from oversight_rl.envs import transforms as new_t
+from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation import stats as new_s
+from oversight_rl.evaluation.baselines import PureAIPolicy
+
 
 def load(name, path):
     spec = importlib.util.spec_from_file_location(name, path)
@@ -24,7 +29,8 @@ stepped = env.step(pol(td))
 nxt = stepped["next"]
 ages, mask, prev = nxt["incident_ages"], nxt["incident_mask"], stepped["filters"]
 el, rates = nxt["t"] - stepped["t"], env.transform[0].rates.float()
-assert torch.equal(old_t.filter_update(prev, el, ages, mask, rates), new_t.filter_update(prev, el, ages, mask, rates))
+assert torch.equal(old_t.filter_update(prev, el, ages, mask, rates),
+                   new_t.filter_update(prev, el, ages, mask, rates))
 times = (1.0 - ages.double()).flatten(1); m = mask.flatten(1)
 def burst(mod):
     return lambda: mod.BurstTracker(n).update(times, m)  # a fresh tracker (construction included)

@@ -1,7 +1,12 @@
-import sys, time, torch
-from oversight_rl.evaluation.baselines import PureAIPolicy
+import sys
+import time
+
+import torch
+
 from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.evaluation.baselines import PureAIPolicy
 from oversight_rl.physics.threads import use_threads
+
 k = int(sys.argv[1])
 use_threads(1, k)
 n = 4096
@@ -25,4 +30,5 @@ sim.advance = timed
 for _ in range(3):
     acc[0] = 0; t0 = time.perf_counter(); layer_c(); tc = time.perf_counter() - t0; in_c = acc[0]
     acc[0] = 0; t0 = time.perf_counter(); layer_a(); ta = time.perf_counter() - t0; in_a = acc[0]
-    print(f"kernel threads {k}: (c) {tc:.3f} s of which advance {in_c:.3f};  (a) {ta:.3f} s of which advance {in_a:.3f}")
+    print(f"kernel threads {k}: (c) {tc:.3f} s of which advance {in_c:.3f};  "
+          f"(a) {ta:.3f} s of which advance {in_a:.3f}")

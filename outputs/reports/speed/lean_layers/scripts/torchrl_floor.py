@@ -1,13 +1,17 @@
 """TorchRL's fixed cost per decision for an env with these specs: the same env and transforms'
 keys, but _step returns a prebuilt tensordict and the transforms pass it through."""
-import time, sys
+import sys
+import time
+
 import torch
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.transforms import Transform
 from torchrl.envs.utils import step_mdp
+
 from oversight_rl.envs.factory import EnvSpec, make_env
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
 from oversight_rl.evaluation.baselines import PureAIPolicy
+
 torch.set_num_threads(1)
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 4096
 decisions = 160

@@ -1,20 +1,29 @@
 """PPO minibatch step vs its bare compute, same networks, same batch, one run.
 python update_floor.py THREADS"""
-import copy, statistics, sys, tempfile, time
-import oversight_rl  # first: its OpenMP wait policy (PASSIVE) applies
+import oversight_rl  # noqa: F401 - first, before torch: its OpenMP wait policy (PASSIVE) applies
+
+# isort: split
+import copy
+import statistics
+import sys
+import tempfile
+import time
 from pathlib import Path
+
 import torch
 from hydra import compose, initialize_config_module
+
+from oversight_rl.algorithms.ppo import LOSS_KEYS
 from oversight_rl.app.store import register_configs
+from oversight_rl.physics.threads import use_threads
 from oversight_rl.training.build import build
 from oversight_rl.training.config import check_train_config
-from oversight_rl.algorithms.ppo import LOSS_KEYS
 
-from oversight_rl.physics.threads import use_threads
 use_threads(sys.argv[1] if sys.argv[1] == "auto" else int(sys.argv[1]))
 register_configs()
 with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
-    cfg = compose(config_name="train", overrides=["progress=false", "experiment=paper"] + sys.argv[2:])
+    cfg = compose(config_name="train",
+                  overrides=["progress=false", "experiment=paper"] + sys.argv[2:])
 settings = check_train_config(cfg)
 
 def med(fn, n=7):
@@ -44,8 +53,8 @@ with tempfile.TemporaryDirectory() as tmp:
     step = med(loss_step)
     routed_a = L.actor.module[0].module.routed if hasattr(L.actor.module[0], "module") else None
     # bare: the same routed networks, trivial loss
-    actor_routed = [m for m in L.actor.modules() if m.__class__.__name__ == "RegimeRouted"][0]
-    critic_routed = [m for m in L.critic.modules() if m.__class__.__name__ == "RegimeRouted"][0]
+    actor_routed = next(m for m in L.actor.modules() if m.__class__.__name__ == "RegimeRouted")
+    critic_routed = next(m for m in L.critic.modules() if m.__class__.__name__ == "RegimeRouted")
     A, C = copy.deepcopy(actor_routed), copy.deepcopy(critic_routed)
     oa, oc = torch.optim.Adam(A.parameters(), 1e-4), torch.optim.Adam(C.parameters(), 1e-4)
     def bare_routed():
@@ -57,16 +66,18 @@ with tempfile.TemporaryDirectory() as tmp:
     def bare_split():
         loss = 0
         for r in (0, 1):
-            loss = loss + A.networks[r](xs[r]).square().mean() + C.networks[r](xs[r]).square().mean()
+            loss = (loss + A.networks[r](xs[r]).square().mean()
+                    + C.networks[r](xs[r]).square().mean())
         oa.zero_grad(); oc.zero_grad(); loss.backward(); oa.step(); oc.step()
     def fwd_bwd_only():
         loss = 0
         for r in (0, 1):
-            loss = loss + A.networks[r](xs[r]).square().mean() + C.networks[r](xs[r]).square().mean()
+            loss = (loss + A.networks[r](xs[r]).square().mean()
+                    + C.networks[r](xs[r]).square().mean())
         oa.zero_grad(); oc.zero_grad(); loss.backward()
     def adam_only():
         oa.step(); oc.step()
     br, bs, fb, ad = med(bare_routed), med(bare_split), med(fwd_bwd_only), med(adam_only)
-    print(f"threads={sys.argv[1]} per minibatch ms: update/32 {full*1e3:.1f}  loss-step {step*1e3:.1f}  "
-          f"loss-forward {loss_only*1e3:.1f}  bare-routed {br*1e3:.1f}  bare-presplit {bs*1e3:.1f}  "
-          f"fwd+bwd {fb*1e3:.1f}  adam {ad*1e3:.1f}")
+    print(f"threads={sys.argv[1]} per minibatch ms: update/32 {full*1e3:.1f}  "
+          f"loss-step {step*1e3:.1f}  loss-forward {loss_only*1e3:.1f}  bare-routed {br*1e3:.1f}  "
+          f"bare-presplit {bs*1e3:.1f}  fwd+bwd {fb*1e3:.1f}  adam {ad*1e3:.1f}")
