@@ -51,10 +51,10 @@ from oversight_rl.calibration.simulate import (
     Schedule,
     simulate_log,
 )
-from oversight_rl.physics import AI, HUMAN, ModelParams
-from oversight_rl.physics.kernel import fit_kernel, fit_shape
 from oversight_rl.common.files import write_json
 from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.physics import AI, HUMAN, ModelParams
+from oversight_rl.physics.kernel import fit_kernel, fit_shape
 
 PARAMS = ModelParams()
 TRUE = to_vector(PARAMS)
@@ -109,12 +109,16 @@ def test_the_log_likelihood_is_the_direct_double_sum():
     ll = LogLikelihood(histories(log, PARAMS.filter_rates, PARAMS.ai_effort), MixtureKernel(PARAMS))
     for theta in (TRUE, np.array([0.5, 0.1, 0.7, 0.0, 0.3, 0.2, 1.3, 2.4])):
         fast = float(ll(torch.tensor(theta, dtype=torch.float64)))
-        assert fast == pytest.approx(_direct_log_likelihood(log, theta, PARAMS), rel=1e-12, abs=1e-10)
+        assert fast == pytest.approx(
+            _direct_log_likelihood(log, theta, PARAMS), rel=1e-12, abs=1e-10
+        )
 
 
 def test_the_kernel_weights_are_the_simulators_refit_and_their_gradient_is_its_derivative():
     kernel = MixtureKernel(PARAMS)
-    w = kernel.weights(torch.tensor(2.0, dtype=torch.float64), torch.tensor(1.5, dtype=torch.float64))
+    w = kernel.weights(
+        torch.tensor(2.0, dtype=torch.float64), torch.tensor(1.5, dtype=torch.float64)
+    )
     np.testing.assert_allclose(w.numpy(), fit_kernel(PARAMS).weights, atol=1e-9)
     log = _random_log(1, streams=12)
     ll = LogLikelihood(histories(log, PARAMS.filter_rates, PARAMS.ai_effort), kernel)
@@ -246,11 +250,14 @@ GOOD = ["stream,record,time,type,mark,regime,effort",
 
 @pytest.mark.parametrize("row, line, message", [
     (2, "p1,incident,3.5,S,,,", "row 4, column time: 2.0 is before the previous row's time 3.5"),
-    (4, "p1,incident,8.5,S,,,", "row 7, column time: 8.5 is outside the horizon [0, 8.0] of stream 'p1'"),
+    (4, "p1,incident,8.5,S,,,",
+     "row 7, column time: 8.5 is outside the horizon [0, 8.0] of stream 'p1'"),
     (2, "p1,incident,-1,S,,,", "row 3, column time: -1.0 is outside the horizon of stream 'p1'"),
     (2, "p1,incident,0.7,X,,,", "row 3, column type: 'X' is unknown; allowed: S, A"),
-    (1, "p1,supervision,0,,,human,1.2", "row 2, column effort: 1.2 is out of range; allowed: [0, 1]"),
-    (1, "p1,supervision,0,,,robot,", "row 2, column regime: 'robot' is unknown; allowed: human, ai"),
+    (1, "p1,supervision,0,,,human,1.2",
+     "row 2, column effort: 1.2 is out of range; allowed: [0, 1]"),
+    (1, "p1,supervision,0,,,robot,",
+     "row 2, column regime: 'robot' is unknown; allowed: human, ai"),
     (2, "p1,incident,abc,S,,,", "row 3, column time: 'abc' is not a finite number"),
     (1, "p1,incident,0,S,,,", "row 2, column record: stream 'p1' must open with a supervision row"),
 ])
@@ -305,7 +312,8 @@ def test_the_parameter_file_goes_into_evaluate_as_it_is(tmp_path):
                  "policy=pure_ai", "eval.paths=8", "eval.progress=false",
                  f"hydra.run.dir={tmp_path / 'eval'}"], tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
-    used = yaml.safe_load((tmp_path / "eval" / ".hydra" / "config.yaml").read_text())["env"]["params"]
+    config = yaml.safe_load((tmp_path / "eval" / ".hydra" / "config.yaml").read_text())
+    used = config["env"]["params"]
     assert {name: used[name] for name in PARAMETERS} == fitted
     assert used["excitation_scale"] == 1.0  # the fitted A is the excitation itself
     assert json.loads((tmp_path / "eval" / "summary.json").read_text())["status"]["valid"]

@@ -208,7 +208,8 @@ def test_greedy_controls_match_brute_force(system, oracle):
     h_fine = hjb.hamiltonian(HUMAN, col, c.action[:, None], fine, zero)
     h_max, where = h_fine.max(1)
     step = 5e-5
-    curvature = ((h_fine[:, 2:] - 2 * h_fine[:, 1:-1] + h_fine[:, :-2]) / step**2).abs().max(1).values
+    second_difference = (h_fine[:, 2:] - 2 * h_fine[:, 1:-1] + h_fine[:, :-2]) / step**2
+    curvature = second_difference.abs().max(1).values
     bound = 0.5 * curvature * 0.0125**2 + 1e-9 * h_max.abs()
     h_effort = hjb.hamiltonian(HUMAN, loc, c.action, c.effort, zero[:, 0])
     gap = h_max - h_effort

@@ -71,7 +71,9 @@ def test_network_rejects_bad_shapes():
 
 def test_schedule_and_curriculum_are_the_spec_formulas():
     for n in (0, 1234, 3000, 6000):
-        assert cosine_factor(n, 0, 6000, 0.1) == pytest.approx(0.1 + 0.45 * (1 + math.cos(math.pi * n / 6000)))
+        assert cosine_factor(n, 0, 6000, 0.1) == pytest.approx(
+            0.1 + 0.45 * (1 + math.cos(math.pi * n / 6000))
+        )
     sampler = CollocationSampler(ModelParams(), torch.tensor([0.25]))
     for n in (0, 700, 2099, 2100, 5000):
         assert sampler.horizon(n, 6000) == pytest.approx(min(8.0, 0.5 + 7.5 * n / 2100))
@@ -137,7 +139,8 @@ def test_training_keeps_the_best_development_checkpoint():
     assert result.best_update == 4 and result.best_score == -1.0
     for key, tensor in values.state_dict().items():
         assert torch.equal(tensor, seen[1][key])
-    assert not torch.equal(seen[1]["0.net.output_layer.weight"], seen[3]["0.net.output_layer.weight"])
+    output = "0.net.output_layer.weight"
+    assert not torch.equal(seen[1][output], seen[3][output])
     assert len(result.curve) == 8 and result.seconds_per_update > 0
 
     with pytest.warns(RuntimeWarning, match="finite"):

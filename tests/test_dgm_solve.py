@@ -57,7 +57,8 @@ def test_smoke_solve_writes_the_run_folder(tmp_path, benchmark):
     summary = read_summary(tmp_path)
     assert sorted(summary) == starts
     for s in starts:
-        assert set(summary[s]) == SCHEMA and summary[s]["n_paths"] + summary[s]["invalid_paths"] == 32
+        assert set(summary[s]) == SCHEMA
+        assert summary[s]["n_paths"] + summary[s]["invalid_paths"] == 32
     with (tmp_path / "training_curve.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 50 and float(rows[0]["lr"]) == pytest.approx(1e-3)

@@ -153,7 +153,10 @@ def test_reset_input_reassigns_initial_regime(make_env):
 
 def test_thinning_bound_violation_is_flagged_and_counted(make_env):
     """Excitation far beyond stability drives lambda above 32: flagged, never clipped."""
-    env = make_env(ModelParams(excitation_scale=12.0, allow_explosive=True), batch_size=64, initial_regime=AI, seed=0)
+    env = make_env(
+        ModelParams(excitation_scale=12.0, allow_explosive=True),
+        batch_size=64, initial_regime=AI, seed=0,
+    )
     state, _ = run_constant(env, 0.5, 0.0, 0.0)
     assert state.invalid.any()
     assert state.invalid.sum() < 64 or state.counts.max() > 32

@@ -43,7 +43,8 @@ def test_pure_ai_has_only_ai_start_and_no_human_time(evaluator):
     summary = evaluator.summarise(records)["ai_start"]
     assert set(summary) == SCHEMA and summary["n_paths"] == 128
     assert summary["human_time_pct"]["mean"] == 0.0 and summary["switches"]["mean"] == 0.0
-    assert summary["objective"]["ci_low"] < summary["objective"]["mean"] < summary["objective"]["ci_high"]
+    objective = summary["objective"]
+    assert objective["ci_low"] < objective["mean"] < objective["ci_high"]
 
 
 def test_common_noise_makes_policies_paired(evaluator):
@@ -137,7 +138,8 @@ def test_compare_assembles_the_method_comparison(tmp_path, capsys):
     with pytest.raises(SystemExit) as stop:
         compare([str(tmp_path / "pure_ai"), str(tmp_path / "few"), "--out", str(tmp_path / "d")])
     err = capsys.readouterr().err
-    assert stop.value.code == 2 and "error: compare: " in err and "different numbers of paths" in err
+    assert stop.value.code == 2
+    assert "error: compare: " in err and "different numbers of paths" in err
 
 
 def test_compare_reports_the_development_curve_and_selection_of_training_runs(tmp_path):

@@ -171,7 +171,9 @@ def _assert_numbers_close(got, expected, where: str = "") -> None:
     elif isinstance(expected, bool) or not isinstance(expected, (int, float)):
         assert got == expected, f"{where}: {got!r} != {expected!r}"
     else:
-        assert got == pytest.approx(expected, rel=RTOL, abs=ATOL), f"{where}: {got!r} != {expected!r}"
+        assert got == pytest.approx(expected, rel=RTOL, abs=ATOL), (
+            f"{where}: {got!r} != {expected!r}"
+        )
 
 
 # 16 paths per start, seed 2024 (the report's paths 0 to 15), means of each statistic

@@ -35,7 +35,8 @@ def test_default_fit_on_the_decision_grid_has_the_five_weights_of_the_spec():
 
 
 def test_fit_follows_the_kernel_parameters():
-    slow, fast = fit_kernel(ModelParams(kernel_beta=1.2, allow_explosive=True)), fit_kernel(ModelParams(kernel_beta=3.0))
+    slow = fit_kernel(ModelParams(kernel_beta=1.2, allow_explosive=True))
+    fast = fit_kernel(ModelParams(kernel_beta=3.0))
     # a heavier tail puts more weight on the slow filters
     assert slow.weights[:4].sum() > fast.weights[:4].sum()
 

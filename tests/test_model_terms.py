@@ -178,9 +178,9 @@ def test_every_reward_component_per_microstep_matches_spec_literals(make_env, re
 def test_default_decision_interval_sums_the_same_microstep_terms(make_env, recommender):
     """With the default five microsteps per decision the interval components are the sums of
     the microstep components above (same seed: the common random numbers depend only on the
-    seed, the path and the microstep, docs/model.md section 5), so the default protocol is pinned too.
-    Both runs start at t = 6 from the same state (X = 0, R = 0.9) to keep the test short; the
-    last 40 decisions include the terminal one."""
+    seed, the path and the microstep, docs/model.md section 5), so the default protocol is
+    pinned too. Both runs start at t = 6 from the same state (X = 0, R = 0.9) to keep the test
+    short; the last 40 decisions include the terminal one."""
     n, a, e, nu, first = 32, 0.6, 0.4, 1.5, 600
     envs = {
         name: make_env(ModelParams(**QUIET, **extra), batch_size=n, initial_regime="split",
@@ -365,7 +365,8 @@ def test_incident_jumps_move_x_and_r_by_the_decayed_mark():
     and the incidents' marks decayed over the reported ages, M^S e^{-0.18 age} and
     M^A e^{-2 age}. The state mark is recovered from the jump QV penalty (25 (M^S)^2); both
     marks are also recovered exactly from a twin run whose mark ranges are shifted by 0.1 (same
-    seed: same incidents, every mark larger by exactly 0.1, docs/model.md section 5's common noise)."""
+    seed: same incidents, every mark larger by exactly 0.1, docs/model.md section 5's common
+    noise)."""
     n, steps, e = 2048, 40, 0.5
     base = ModelParams(**NO_BROWNIAN)
     recommender = NominalRecommender(base)  # sigma = 0: the AI's own problem differs

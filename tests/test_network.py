@@ -209,8 +209,8 @@ def test_cross_term_raises_intensity_by_c_a_h(recommender):
 
 
 def _network_mean_counts(net: Network, p: ModelParams, effort: float, steps: int) -> np.ndarray:
-    """E[N^{i,k}_t] ``[N, 2]`` after ``steps`` microsteps of the simulator's discretisation: intensities frozen on each
-    microstep, incidents uniform inside it, so the expected filters obey
+    """E[N^{i,k}_t] ``[N, 2]`` after ``steps`` microsteps of the simulator's discretisation:
+    intensities frozen on each microstep, incidents uniform inside it, so the expected filters obey
     E Z^i(t+dt) = E Z^i(t) e^{-b dt} + E lambda^i(t) (1 - e^{-b dt}) / b with
     E lambda^i = mu^i + (1 - e) A^i (E H^i + c sum_j G_ij E H^j)."""
     fit, dt = fit_kernel(p), p.microstep

@@ -27,8 +27,9 @@ from oversight_rl.training.checkpoint import load_checkpoint, load_policy
 register_configs()
 
 # 48 vector steps of 16 paths (8 uniform warm-up steps, then 2 updates of 32 per step), three
-# episodes of 16 decisions (horizon 0.8), dev evaluations at 0, 384 and 768 transitions on 8 paths per start, final evaluation on 16 per start;
-# a 512-transition replay keeps last.pt small (and is overwritten from step 32 on)
+# episodes of 16 decisions (horizon 0.8), dev evaluations at 0, 384 and 768 transitions on 8
+# paths per start, final evaluation on 16 per start; a 512-transition replay keeps last.pt small
+# (and is overwritten from step 32 on)
 TINY = [
     "experiment=smoke",
     "collector.envs=16",
@@ -160,7 +161,10 @@ def test_a_stopped_and_resumed_run_equals_an_uninterrupted_one(tmp_path, algo):
     }
     for namespace in ("train", "eval"):
         rows = [
-            [line.split(",") for line in (r / "metrics" / f"{namespace}.csv").read_text().splitlines()]
+            [
+                line.split(",")
+                for line in (r / "metrics" / f"{namespace}.csv").read_text().splitlines()
+            ]
             for r in (whole, parts)
         ]
         keep = [j for j, h in enumerate(rows[0][0]) if h != "time" and not h.startswith("round_")]

@@ -12,18 +12,22 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_every_subpackage_is_listed_in_pyproject():
-    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(setuptools["packages"])
     found = {
         ".".join(init.parent.relative_to(ROOT).parts)
         for init in (ROOT / "oversight_rl").rglob("__init__.py")
     }
-    assert found <= listed, f"add to pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
+    assert found <= listed, (
+        f"add to pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
+    )
     assert "oversight_rl.conf" in listed
 
 
 def test_the_typed_marker_ships():
     """``py.typed`` (PEP 561): the annotated API reaches users' type checkers."""
-    data = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    setuptools = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    data = setuptools["package-data"]
     assert "py.typed" in data["oversight_rl"] and (ROOT / "oversight_rl" / "py.typed").is_file()
 
 
@@ -31,7 +35,9 @@ def test_every_config_folder_is_shipped():
     patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"][
         "package-data"]["oversight_rl.conf"]
     depth = max(p.count("/") for p in patterns)
-    deepest = max(len(f.relative_to(ROOT / "conf").parts) - 1 for f in (ROOT / "conf").rglob("*.yaml"))
+    deepest = max(
+        len(f.relative_to(ROOT / "conf").parts) - 1 for f in (ROOT / "conf").rglob("*.yaml")
+    )
     assert deepest <= depth, "a yaml file sits deeper than the package-data patterns reach"
 
 
@@ -65,6 +71,6 @@ def test_every_module_imports_on_its_own():
         "print('\\n'.join(bad))\n"
         "sys.exit(1 if bad else 0)\n"
     )
-    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False,
-                         timeout=600)
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         check=False, timeout=600)
     assert out.returncode == 0, out.stdout + out.stderr[-2000:]

@@ -143,7 +143,8 @@ def test_learning_rate_schedule_and_its_application():
     assert cosine_factor(0, start, end, 0.1) == 1.0
     assert cosine_factor(start, start, end, 0.1) == 1.0
     assert cosine_factor((start + end) // 2, start, end, 0.1) == pytest.approx(0.55, abs=1e-12)
-    assert cosine_factor(end, start, end, 0.1) == 0.1 and cosine_factor(15_728_640, start, end, 0.1) == 0.1
+    assert cosine_factor(end, start, end, 0.1) == 0.1
+    assert cosine_factor(15_728_640, start, end, 0.1) == 0.1
     quarter = start + (end - start) // 4
     assert cosine_factor(quarter, start, end, 0.1) == pytest.approx(
         0.1 + 0.45 * (1 + math.cos(math.pi / 4))

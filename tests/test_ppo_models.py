@@ -1,4 +1,5 @@
-"""Regime-routed networks, initialisation and the squashed-Gaussian policy (docs/model.md section 7.1)."""
+"""Regime-routed networks, initialisation and the squashed-Gaussian policy (docs/model.md
+section 7.1)."""
 
 from __future__ import annotations
 

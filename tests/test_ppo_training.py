@@ -25,7 +25,8 @@ from oversight_rl.training.config import check_train_config
 register_configs()
 
 # tinier than experiment=smoke: 4 rollouts of 16 paths x 4 decisions, dev evaluations after
-# rollouts 2 and 4 (128 and 256 transitions) on 8 paths per start, a final evaluation on 16 paths per start
+# rollouts 2 and 4 (128 and 256 transitions) on 8 paths per start, a final evaluation on 16
+# paths per start
 TINY = [
     "experiment=smoke",
     "collector.envs=16",
@@ -97,7 +98,8 @@ ORACLE_REPORT = Path(__file__).resolve().parents[1] / "outputs" / "reports" / "o
         (["collector.envs=63"], r"collector.envs=63 is out of range; allowed: even integers"),
         (["eval.dev_seed=0"], r"eval.dev_seed=0 equals the training seed"),
         (["logger.backend=mlflow"], r"logger.backend='mlflow' is unknown"),
-        (["kernel_threads=0"], r"kernel_threads=0 is out of range; allowed: integers in \[1, inf\)"),
+        (["kernel_threads=0"],
+         r"kernel_threads=0 is out of range; allowed: integers in \[1, inf\)"),
         (["algo.learner=nope"], r"algo.learner='nope' is unknown"),
         # the off-policy learners' own checks
         (["algo=sac", "algo.buffer_size=100"], r"algo.buffer_size=100 is out of range"),
@@ -112,7 +114,8 @@ ORACLE_REPORT = Path(__file__).resolve().parents[1] / "outputs" / "reports" / "o
          r"algo.segment_max=5 is out of range"),
         (["algo=hawkes_ct_ddpg", "algo.segment_max=40"],
          r"algo.segment_max=40 is out of range; allowed: \[4, 32\]"),
-        (["algo=ct_ddpg", "model.action_init=0.3"], r"model.action_init=0.3 is not used by CT-DDPG"),
+        (["algo=ct_ddpg", "model.action_init=0.3"],
+         r"model.action_init=0.3 is not used by CT-DDPG"),
         (["algo=ct_ddpg", "algo.buffer_size=1024"], r"algo.buffer_size=1024 is out of range"),
         ([f"report.compare=[{ORACLE_REPORT}]"], r"report.compare: .* \[4096\] paths per start"),
         (["report.compare=[/nonexistent]"], r"report.compare: /nonexistent has no summary.json"),
@@ -272,4 +275,5 @@ def test_wandb_logger_runs_offline_in_the_run_folder(tmp_path):
     logger.log({"train/loss": 0.5, "eval/objective": -100.0}, step=1)
     logger.close()
     assert list((tmp_path / "wandb").glob("offline-run-*"))
-    assert (tmp_path / "metrics" / "eval.csv").read_text().splitlines() == ["step,objective", "1,-100.0"]
+    lines = (tmp_path / "metrics" / "eval.csv").read_text().splitlines()
+    assert lines == ["step,objective", "1,-100.0"]

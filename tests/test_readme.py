@@ -20,7 +20,7 @@ FASTER = (
 
 
 def python_blocks(path: Path) -> list[str]:
-    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+    return re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.DOTALL)
 
 
 def _faster(block: str) -> str:
@@ -39,7 +39,8 @@ def test_the_readme_examples_run(tmp_path, monkeypatch):
     namespace: dict = {"__name__": "readme"}
     seen: dict[str, dict] = {}  # what each example's comments promise, checked after it ran
     for i, block in enumerate(python_blocks(ROOT / "README.md")):
-        exec(compile(_faster(block), f"README.md block {i + 1}", "exec"), namespace)
+        code = compile(_faster(block), f"README.md block {i + 1}", "exec")
+        exec(code, namespace)  # noqa: S102 - the test runs the README's own examples
         if "make_network_env(" in block:
             seen["network"] = {"td": namespace["td"]}
         elif "TurbulentOversightEnv(params" in block:

@@ -102,7 +102,8 @@ def test_a_sealed_file_round_trips_and_refuses_corruption(tmp_path):
     ("overrides", "message"),
     [
         (["collector.total_transitions=1000"],
-         r"collector.total_transitions=1000 is not a whole number of update rounds .* \(e.g. 2048 or 4096\)"),
+         (r"collector.total_transitions=1000 is not a whole number of update rounds "
+          r".* \(e.g. 2048 or 4096\)")),
         (["threads=0"], r"threads=0 is out of range"),
         (["threads=two"], r"threads='two' is invalid; allowed: an integer >= 1, 'auto'"),
         (["eval.seed=-1"], r"eval.seed=-1 is out of range"),

@@ -383,8 +383,8 @@ def test_the_recorder_keeps_the_largest_disagreement_load_and_when_it_first_came
 def test_shortfall_rows_by_hand():
     difference = torch.tensor([1.0, -2.0, 3.0, 0.5, -1.0, 4.0], dtype=torch.float64)
     worst = torch.tensor([NEVER, 0, 2, 2, NEVER, 2])
-    s = Shortfall("ai_start", difference, worst, torch.zeros(6), torch.zeros(2, 3, dtype=torch.long),
-                  torch.zeros(2, 3, dtype=torch.long), 0)
+    s = Shortfall("ai_start", difference, worst, torch.zeros(6),
+                  torch.zeros(2, 3, dtype=torch.long), torch.zeros(2, 3, dtype=torch.long), 0)
     rows = {r["disagreement_k"]: r for r in s.rows()}
     assert list(rows) == ["all", "never", 0, 1, 2]
     assert rows["all"]["mean_difference"] == pytest.approx(5.5 / 6)

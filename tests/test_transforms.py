@@ -65,7 +65,10 @@ def test_specs_standalone_compose_and_batched(make_env):
 def test_serial_env_of_transformed_envs(make_env):
     """Batched twice ([2, 3]): the transform works on any leading batch shape."""
     env = SerialEnv(
-        2, lambda: TransformedEnv(make_env(batch_size=3), Compose(HawkesFilterBank(), PolicyObservation()))
+        2,
+        lambda: TransformedEnv(
+            make_env(batch_size=3), Compose(HawkesFilterBank(), PolicyObservation())
+        ),
     )
     check_env_specs(env)
     td = env.rollout(20, _policy)
@@ -98,7 +101,9 @@ def test_standalone_step_and_errors():
     previous = TensorDict({"t": torch.zeros(2, 1), "filters": torch.ones(2, 2, 2)}, [2])
     ages = torch.tensor([[[0.01, 0.0], [0.0, 0.0]], [[0.0, 0.0], [0.02, 0.03]]])
     mask = torch.tensor([[[True, False], [False, False]], [[False, False], [True, True]]])
-    nxt = TensorDict({"t": torch.full((2, 1), 0.05), "incident_ages": ages, "incident_mask": mask}, [2])
+    nxt = TensorDict(
+        {"t": torch.full((2, 1), 0.05), "incident_ages": ages, "incident_mask": mask}, [2]
+    )
     out = bank._step(previous, nxt)["filters"]
     rates = torch.tensor([0.5, 2.0])
     expected = torch.exp(-rates * 0.05).expand(2, 2, 2).clone()
