@@ -5,6 +5,7 @@ below are cut, so that the examples run in seconds; everything else is the text 
 from __future__ import annotations
 
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -68,3 +69,22 @@ def test_ci_runs_the_readmes_test_command():
           if ln and not ln.startswith("#")]
     assert ci[-1] == test
     assert "ruff check ." in test and "pytest" in test
+
+
+def test_the_docs_python_examples_run(tmp_path, monkeypatch):
+    """The Python blocks of docs/*.md run as written (the calibration's reads the example log
+    that ``calibrate example=incidents.csv`` writes, as its page says)."""
+    from oversight_rl.calibration.simulate import EXAMPLE
+
+    monkeypatch.chdir(tmp_path)
+    shutil.copyfile(EXAMPLE, "incidents.csv")
+    blocks = {page.name: python_blocks(page) for page in sorted((ROOT / "docs").glob("*.md"))}
+    assert blocks["calibration.md"], "the calibration page's Python example"
+    namespaces: dict[str, dict] = {}
+    for name, page_blocks in blocks.items():
+        namespace = namespaces[name] = {"__name__": "docs"}
+        for i, block in enumerate(page_blocks):
+            code = compile(block, f"docs/{name} block {i + 1}", "exec")
+            exec(code, namespace)  # noqa: S102 - the docs' own examples
+    fit = namespaces["calibration.md"]["fit"]
+    assert fit.params is not None and fit.estimates["excitation_ss"].low < 0.4
