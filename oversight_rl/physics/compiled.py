@@ -400,5 +400,5 @@ class CompiledInterval:
             x=x, r=r, z=z, recommendation=rec, human=human.to(dtype),
             reward_components=components, human_time=human_time, diffusion_qv=diffusion_qv,
             counts=counts, jump_qv=jump_qv, switches=switches, intensity=intensity,
-            incident_ages=ages, incident_mask=mask, invalid=invalid,
+            incident_ages=ages, incident_mask=mask, invalid=invalid, history=state.history,
         )

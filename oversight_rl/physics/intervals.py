@@ -34,4 +34,5 @@ class IntervalSteps(_IntervalEnd):
     incident_ages: torch.Tensor  # [n, 2, S] ages at the interval end, 0 where masked
     incident_mask: torch.Tensor  # [n, 2, S]
     invalid: torch.Tensor  # [n] the interval broke the thinning bound or a capacity
+    history: torch.Tensor  # [n, 2, C] the paths' stored incident times (see SimState.history)
     refused: torch.Tensor | None = None  # [n] refused take-overs (None: the capacity never binds)

@@ -67,6 +67,10 @@ DESCRIPTIONS: dict[str, str] = {
     "kernel_rho": "`rho`: time scale of the kernel `phi(r) = (1 + rho r)^(-beta)`",
     "kernel_beta": "`beta`: tail exponent of `phi`",
     "kernel_fit_step": "`h`: spacing of the NNLS fit grid `r = 0, h, ..., T`",
+    "kernel": "the intensity's kernel: `mixture` (the fitted exponential mixture, through the "
+    "filters) or `power_law` (the exact sum of `phi` over the path's past incidents)",
+    "history_capacity": "most incidents per channel a path's history holds for `power_law`; "
+    "more invalidates a path",
     # marks
     "state_mark_low": "lower end of the state mark `M^S ~ U[low, high]`",
     "state_mark_high": "upper end of the state mark `M^S`",

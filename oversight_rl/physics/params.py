@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+KERNELS = ("mixture", "power_law")  # the simulator's kernel: the fitted mixture or the exact sum
 CHANNELS = ("state", "action")  # incident types S and A, in this order everywhere
 # the reward decomposition of docs/model.md section 8, signed so that the components sum to the reward
 REWARD_COMPONENTS = (
@@ -98,6 +99,12 @@ class ModelParams:
     # spacing of the r-grid 0, step, ..., horizon of the kernel's least-squares fit: the decision
     # grid (161 points) gives the spec's 5 non-zero weights; a finer grid gives 6
     kernel_fit_step: float = 0.05
+    # the intensity's kernel: "mixture" (the K-term fit, through the filters Z) or "power_law"
+    # (the exact sum of phi over every stored incident of the path)
+    kernel: str = "mixture"
+    # incidents per channel that a path's history holds (kernel="power_law"); more invalidates
+    # the path
+    history_capacity: int = 64
     # marks: M^S ~ U[state_mark_low, state_mark_high], M^A ~ U[action_mark_low, action_mark_high]
     state_mark_low: float = 0.10
     state_mark_high: float = 0.45
@@ -163,9 +170,12 @@ class ModelParams:
         if not isinstance(self.allow_explosive, bool):
             raise TypeError(
                 f"ModelParams.allow_explosive must be true or false, got {self.allow_explosive!r}")
+        if self.kernel not in KERNELS:
+            raise ValueError(f"ModelParams.kernel={self.kernel!r} is not supported; allowed: "
+                             f"{', '.join(KERNELS)}")
         for name in fields(self):
             value = getattr(self, name.name)
-            if name.name == "allow_explosive":
+            if name.name in ("allow_explosive", "kernel"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise TypeError(
@@ -192,7 +202,7 @@ class ModelParams:
             f"(action_mark_low={self.action_mark_low}, inf)",
             self.action_mark_high,
         )
-        for name in ("n_filters", "candidate_capacity"):
+        for name in ("n_filters", "candidate_capacity", "history_capacity"):
             value = getattr(self, name)
             _check(name, float(value).is_integer() and value >= 1, "integers >= 1", value)
         _check(
@@ -258,7 +268,9 @@ class ModelParams:
         """Spectral radius of the excitation matrix times the power-law kernel's integral
         ``int_0^inf (1 + rho r)^(-beta) dr = 1 / (rho (beta - 1))`` (infinite for beta <= 1):
         the mean number of incidents each incident triggers without effort. At or above 1 the
-        Hawkes process is explosive (0.5 at baseline)."""
+        Hawkes process is explosive (0.5 at baseline). It is the ratio of the ``power_law``
+        kernel; the fitted mixture integrates to about 0.81 of the power law at baseline, so the
+        ``mixture`` world's own ratio is smaller by that factor."""
         radius = self.excitation_radius
         if radius == 0.0:
             return 0.0

@@ -9,6 +9,8 @@ No TensorDict is built here; :class:`~oversight_rl.envs.TurbulentOversightEnv` w
 Internally the simulator carries only the *active* filters (non-zero kernel weight): the others
 never change an intensity. The public 40-filter bank is rebuilt by the
 :class:`~oversight_rl.envs.transforms.HawkesFilterBank` transform from the reported incident ages.
+With ``params.kernel="power_law"`` the intensity is instead the exact sum of the power-law kernel
+over the path's stored incident times (the filters still evolve, unused by the intensity).
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ class SimState:
     episode: torch.Tensor  # episodes started by this path since the seed was set (long)
     key: torch.Tensor  # noise key of (seed, path id, episode)
     invalid: torch.Tensor  # path broke the thinning bound or a candidate capacity (bool)
+    history: torch.Tensor  # [n, 2, C] past incident times (power_law; -inf: free; C=0: mixture)
 
     def where(self, mask: torch.Tensor, other: SimState) -> SimState:
         """A state with ``other``'s rows where ``mask`` and this state's rows elsewhere."""
@@ -204,6 +207,13 @@ class Simulator:
                 f"microstep='compiled' simulates one agent; allowed with agents={self.agents}: "
                 "microstep='eager'"
             )
+        if microstep == "compiled" and p.kernel == "power_law":
+            raise ValueError(
+                "microstep='compiled' simulates the mixture kernel; allowed with "
+                "kernel='power_law': microstep='eager'"
+            )
+        self.power_law = p.kernel == "power_law"
+        self.history_capacity = int(p.history_capacity) if self.power_law else 0
         self.microstep = microstep
         ratio = self.network.branching_ratio(params)
         if ratio >= 1.0:
@@ -335,22 +345,56 @@ class Simulator:
                 agent,
             ),
             invalid=torch.zeros(n, dtype=torch.bool, device=self.device),
+            history=torch.full((n, 2, self.history_capacity), -math.inf, dtype=self.dtype,
+                               device=self.device),
         )
 
     def drive(self, z: torch.Tensor) -> torch.Tensor:
         """``sum_l A_kl (H^l + c sum_j G_ij H^{j,l})`` ``[2, n]`` from the active filters in
-        loop layout ``[2, K, n]`` (agent ``i`` of each row; the cross term only when coupled).
+        loop layout ``[2, K, n]`` (agent ``i`` of each row; the cross term only when coupled)."""
+        return self._drive((z * self.kernel_weights).sum(1))
+
+    def _drive(self, excitation: torch.Tensor) -> torch.Tensor:
+        """The drive of :meth:`drive` from the excitations ``H^l`` ``[2, n]``.
 
         Elementwise products and sums over the small dimensions rather than BLAS products,
         whose rounding can depend on the batch size: a path's numbers must not depend on its
         neighbours.
         """
-        excitation = (z * self.kernel_weights).sum(1)  # H^l, [2, n]
         if self.coupling:
             own = excitation.view(2, -1, 1, self.agents)  # [l, path, 1, j]
             cross = (own * self.adjacency).sum(-1).view(2, -1)  # sum_j G_ij H^{j,l}
             excitation = excitation + self.coupling * cross
-        return (excitation * self.constants(z.shape[-1]).excitation_cols).sum(1)
+        return (excitation * self.constants(excitation.shape[-1]).excitation_cols).sum(1)
+
+    def _phi(self, age: torch.Tensor) -> torch.Tensor:
+        """The power-law kernel ``(1 + rho r)^(-beta)`` at the ages ``r`` (0 at ``r = inf``)."""
+        p = self.params
+        return (age * p.kernel_rho).add_(1.0).pow_(-p.kernel_beta)
+
+    def _stored_excitation(self, state: SimState) -> _StoredExcitation:
+        """The power law's ``H^j`` of the stored incidents at the starts of the interval's
+        microsteps and at its end (one pass over the paths' incidents, not their padding)."""
+        J, n = self.steps_per_decision, state.x.shape[0]
+        steps = torch.arange(J + 1, device=self.device)[:, None]
+        now = (state.microstep[None, :] + steps).to(self.dtype) * self.params.microstep
+        path, channel, slot = (state.history > -math.inf).nonzero(as_tuple=True)
+        gain = self._phi(now[:, path] - state.history[path, channel, slot])  # [J + 1, stored]
+        h = torch.zeros(J + 1, 2 * n, dtype=self.dtype, device=self.device)
+        return _StoredExcitation(now, h.index_add_(1, channel * n + path, gain).view(J + 1, 2, n))
+
+    def _exact_excitation(
+        self, stored: _StoredExcitation, j: int, cand: _Candidates, recent: torch.Tensor
+    ) -> torch.Tensor:
+        """The power law's ``H^j`` ``[2, n]`` at the start of microstep ``j`` (``J``: the
+        interval's end): the stored incidents' and those of the interval's accepted candidates
+        ``recent`` (indices into ``cand``)."""
+        h = stored.h[j]
+        if recent.numel() == 0:
+            return h
+        now = stored.now[j].index_select(0, cand.path[recent])
+        gain = self._phi(now - cand.time[recent])
+        return h.reshape(-1).index_put((cand.cell[recent],), gain, accumulate=True).view_as(h)
 
     def intensity(self, z: torch.Tensor, effort: torch.Tensor) -> torch.Tensor:
         """``lambda^k = mu_k + (1 - e_bar) * drive`` ``[n, 2]`` for the filters ``z``
@@ -394,6 +438,7 @@ class Simulator:
             episode=state.episode,
             key=state.key,
             invalid=state.invalid | steps.invalid,
+            history=steps.history,
         )
         outcome = IntervalOutcome(
             reward_components=steps.reward_components,
@@ -416,7 +461,8 @@ class Simulator:
         noise = self.noise_draws(state, nu)
         cand = self._candidates(state, noise)
         lookup = self.lookup.at(state.microstep + 1, self.steps_per_decision)
-        steps = self._microsteps_eager(state, a, e, noise, cand, lookup)
+        stored = self._stored_excitation(state) if self.power_law else None
+        steps = self._microsteps_eager(state, a, e, noise, cand, lookup, stored)
         hits = steps.hits
         counts = state.counts.index_put(
             (cand.path[hits], cand.channel[hits]), torch.ones_like(cand.age[hits]), accumulate=True
@@ -427,6 +473,7 @@ class Simulator:
             accumulate=True,
         )
         ages, mask, overflow = self._report(cand, hits, n)
+        history, forgot = self._remember(state, cand, hits)
         broke_bound = (steps.lam_max > p.incident_thinning_bound).any(0)
         J, dt, x = self.steps_per_decision, p.microstep, steps.x
         humans, a_hats = steps.humans, steps.a_hats
@@ -450,7 +497,12 @@ class Simulator:
             ],
             dim=-1,
         )
-        regime = torch.where(steps.human > 0.5, HUMAN, AI)
+        effort = self.effective_effort(torch.where(steps.human > 0.5, HUMAN, AI), e)
+        if self.power_law:
+            drive = self._drive(self._exact_excitation(stored, J, cand, hits))
+            intensity = torch.addcmul(const.baseline, 1.0 - effort, drive).T
+        else:
+            intensity = self.intensity(steps.z, effort)
         return IntervalSteps(
             **{f.name: getattr(steps, f.name) for f in fields(_IntervalEnd)},
             reward_components=components,
@@ -459,10 +511,11 @@ class Simulator:
             counts=counts,
             jump_qv=jump_qv,
             switches=switches,
-            intensity=self.intensity(steps.z, self.effective_effort(regime, e)),
+            intensity=intensity,
             incident_ages=ages,
             incident_mask=mask,
-            invalid=noise.overflow | broke_bound | overflow,
+            invalid=noise.overflow | broke_bound | overflow | forgot,
+            history=history,
             refused=steps.refused,
         )
 
@@ -474,8 +527,10 @@ class Simulator:
         noise: _IntervalNoise,
         cand: _Candidates,
         lookup: _LookupRows,
+        stored: _StoredExcitation | None,
     ) -> _MicrostepResult:
-        """The reference loop: one vectorised pass over the paths per microstep."""
+        """The reference loop: one vectorised pass over the paths per microstep (``stored``:
+        the power law's excitation of the stored incidents, None for the mixture)."""
         p, J, n = self.params, self.steps_per_decision, a.shape[0]
         keep_effort = 1.0 - e  # 1 - e_bar in Human mode; 1 - eps in AI mode
         human_drift = a * self.x_drift_gain
@@ -490,7 +545,12 @@ class Simulator:
             alpha_drift = torch.lerp(a_hat * self.x_drift_gain, human_drift, human)
             sigma = torch.lerp(a_hat, a, human).mul_(p.sigma1).add_(p.sigma0)
             keep = torch.lerp(self.ai_keep_effort, keep_effort, human)
-            lam = torch.addcmul(baseline, keep, self.drive(z))  # [2, n]
+            if stored is None:
+                drive = self.drive(z)
+            else:
+                recent = torch.cat(accepted) if accepted else cand.path[:0]
+                drive = self._drive(self._exact_excitation(stored, j, cand, recent))
+            lam = torch.addcmul(baseline, keep, drive)  # [2, n]
             lam_max = lam if lam_max is None else torch.maximum(lam_max, lam)
             big_l = lam[0] + lam[1]
             gamma = (big_l / (big_l + 1.0)).mul_(p.gamma1).add_(p.gamma0)
@@ -608,6 +668,7 @@ class Simulator:
         h = self.noise.candidate_hashes(state.key.index_select(0, path), row)
         u = hash_to_uniform(h, self.dtype)
         age = (1.0 - u[:, 0]) * dt  # to the end of the candidate's microstep
+        time = (microstep + 1).to(self.dtype) * dt - age  # in the episode
         mark = torch.addcmul(self.mark_low.index_select(0, channel),
                              self.mark_width.index_select(0, channel), u[:, 2])
         per_step = torch.bincount(j, minlength=J).cumsum(0).tolist()
@@ -618,6 +679,7 @@ class Simulator:
             cell=channel * n + path,
             threshold=u[:, 1] * self.params.incident_thinning_bound,
             age=age,
+            time=time,
             mark=mark,
             jump=-mark * torch.exp(-self.jump_decay_rate.index_select(0, channel) * age),
             bounds=[0, *per_step],
@@ -638,8 +700,7 @@ class Simulator:
         path, channel = cand.path[hits], cand.channel[hits]
         remaining = (self.steps_per_decision - 1 - cand.microstep_in_interval[hits]).to(self.dtype)
         age = cand.age[hits] + remaining * self.params.microstep  # to the interval's end
-        group, order = torch.sort(path * 2 + channel, stable=True)
-        rank = torch.arange(len(group), device=self.device) - torch.searchsorted(group, group)
+        order, rank = _ranks(path * 2 + channel)
         path, channel, age = path[order], channel[order], age[order]
         fits = rank < size
         overflow[path[~fits]] = True
@@ -647,6 +708,29 @@ class Simulator:
         ages[idx] = age[fits]
         mask[idx] = True
         return ages, mask, overflow
+
+    def _remember(
+        self, state: SimState, cand: _Candidates, hits: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The paths' incident histories with the interval's incidents appended (power law; the
+        mixture keeps none) and the paths whose history overflowed its capacity."""
+        overflow = torch.zeros_like(state.invalid)
+        if not self.power_law or hits.numel() == 0:
+            return state.history, overflow
+        path, channel = cand.path[hits], cand.channel[hits]
+        order, rank = _ranks(path * 2 + channel)
+        path, channel, time = path[order], channel[order], cand.time[hits][order]
+        slot = state.counts[path, channel].long() + rank  # the counts before the interval
+        fits = slot < self.history_capacity
+        overflow[path[~fits]] = True
+        history = state.history.index_put((path[fits], channel[fits], slot[fits]), time[fits])
+        return history, overflow
+
+
+def _ranks(group: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The stable order that sorts ``group`` and each sorted entry's rank among its equals."""
+    group, order = torch.sort(group, stable=True)
+    return order, torch.arange(len(group), device=group.device) - torch.searchsorted(group, group)
 
 
 @dataclass
@@ -661,6 +745,14 @@ class _MicrostepResult(_IntervalEnd):
     hits: torch.Tensor  # indices of the accepted candidates, in microstep order
     flips: torch.Tensor  # [J, n] realised regime flips at the microstep ends
     refused: torch.Tensor | None  # [n] refused take-overs (None: the capacity never binds)
+
+
+@dataclass
+class _StoredExcitation:
+    """The power law's excitation of the incidents stored before an interval."""
+
+    now: torch.Tensor  # [J + 1, n] the times of the microstep starts and of the interval's end
+    h: torch.Tensor  # [J + 1, 2, n] H^j of the stored incidents at those times
 
 
 @dataclass
@@ -693,6 +785,7 @@ class _Candidates:
     cell: torch.Tensor  # flat index of (channel, path) in [2, n]: lambda, and the (X, R) pair
     threshold: torch.Tensor  # accepted when lambda exceeds this (acceptance uniform x bound)
     age: torch.Tensor  # to the end of the candidate's microstep
+    time: torch.Tensor  # in the episode: the end of its microstep less the age
     mark: torch.Tensor  # M^S (state) or M^A (action)
     jump: torch.Tensor  # -M e^{-rate age}: the change of X (state) or R (action) at the end
     bounds: list[int]
