@@ -20,7 +20,7 @@ from oversight_rl.physics.threads import use_threads
 pytest.importorskip("numba")
 
 EXACT = ("regime", "counts", "invalid", "microstep")
-CLOSE = ("x", "r", "recommendation", "qv", "z")
+CLOSE = ("x", "r", "recommendation", "qv", "z", "history")
 
 
 def _episode(params, recommender, microstep, n, seed, actions, **kwargs):
@@ -55,11 +55,13 @@ def _compare(eager, fast, atol):
         torch.testing.assert_close(oc.intensity, oe.intensity, atol=atol, rtol=1e-5)
 
 
-@pytest.mark.parametrize("seed", [0, 11])
-def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommender, seed):
-    """A whole episode of 256 paths under random controls: discrete events (regimes, counts,
-    incident reports, switches, flags) identical; continuous state and rewards to rounding."""
-    params = ModelParams()
+@pytest.mark.parametrize(("seed", "kernel"), [(0, "mixture"), (11, "mixture"), (0, "power_law")])
+def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommender, seed, kernel):
+    """A whole episode of 256 paths under random controls, in the mixture world and in the
+    exact power-law world: discrete events (regimes, counts, incident reports, switches, flags)
+    identical; continuous state (the power law's stored incident times too) and rewards to
+    rounding."""
+    params = ModelParams(kernel=kernel)
     actions = _actions(256, params.decisions_per_episode, seed)
     eager = _episode(params, recommender, "eager", 256, seed, actions)
     fast = _episode(params, recommender, "compiled", 256, seed, actions)
@@ -69,10 +71,11 @@ def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommend
     assert sum(o.switches.sum() for o in eager[1]) > 1000
 
 
-def test_compiled_interval_flags_the_same_invalid_paths(recommender):
-    """An explosive excitation and a one-slot report: thinning-bound breaks and report overflows
-    flag the same paths in both."""
-    params = ModelParams(excitation_scale=2.4, allow_explosive=True)
+@pytest.mark.parametrize("kernel", [{}, {"kernel": "power_law", "history_capacity": 3}])
+def test_compiled_interval_flags_the_same_invalid_paths(recommender, kernel):
+    """An explosive excitation and a one-slot report (and for the power law a three-incident
+    history): thinning-bound breaks and overflows flag the same paths in both."""
+    params = ModelParams(excitation_scale=2.4, allow_explosive=True, **kernel)
     actions = [torch.tensor([[0.2, 0.0, 0.0]]).expand(128, 3)] * 40
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the explosive-process warning

@@ -1,7 +1,8 @@
 """The exact power-law world (``ModelParams.kernel="power_law"``, docs/model.md "The exact
 power-law world"): the mixture world unchanged, the intensity by its definition, mean counts
 against the renewal equation discretised as the simulator is, the shared noise of the two
-worlds, the history capacity and bad input."""
+worlds, the history capacity and bad input. The compiled interval's power law is checked
+against the eager one in test_compiled_microstep.py."""
 
 from __future__ import annotations
 
@@ -12,7 +13,6 @@ import pytest
 import torch
 from helpers import assert_mean_close
 
-from oversight_rl.envs.factory import EnvConfig
 from oversight_rl.physics.kernel import fit_kernel
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
@@ -186,14 +186,3 @@ def test_history_overflow_invalidates_the_path(recommender):
 def test_bad_kernel_settings_raise_naming_the_field(settings, message):
     with pytest.raises(ValueError, match=message):
         ModelParams(**settings)
-
-
-def test_compiled_microstep_refuses_the_power_law(recommender):
-    """The compiled interval sums the mixture's filters only: it refuses the power law with
-    one error naming both settings (library and config)."""
-    with pytest.raises(ValueError, match=r"microstep='compiled' simulates the mixture kernel; "
-                       r"allowed with kernel='power_law': microstep='eager'"):
-        Simulator(POWER_LAW, recommender, microstep="compiled")
-    with pytest.raises(ValueError, match=r"env.microstep='compiled' simulates the mixture "
-                       r"kernel; allowed with env.params.kernel=power_law: env.microstep=eager"):
-        EnvConfig(params=POWER_LAW, microstep="compiled")

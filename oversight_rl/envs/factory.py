@@ -85,11 +85,6 @@ class EnvConfig:
             raise ValueError(
                 f"env.microstep={self.microstep!r} is not supported; allowed: {list(MICROSTEPS)}"
             )
-        if self.microstep == "compiled" and self.params.kernel == "power_law":
-            raise ValueError(
-                "env.microstep='compiled' simulates the mixture kernel; allowed with "
-                "env.params.kernel=power_law: env.microstep=eager"
-            )
         if self.microstep == "compiled" and (self.dtype != "float32" or self.device != "cpu"):
             raise ValueError(
                 "env.microstep='compiled' runs in float32 on the CPU; got "

@@ -6,7 +6,8 @@ registers, the paths spread over the kernel's threads (``prange``; :func:`set_th
 default as many as torch): the counter-based draws of each microstep and of each incident
 candidate (the same hashes of :mod:`oversight_rl.physics.noise`, so the same uniforms bit for
 bit; a draw that cannot change the outcome, such as the time and mark of a rejected candidate,
-is not computed), the frozen coefficients, the exact OU steps, thinning, the filter jumps, the
+is not computed), the frozen coefficients (with ``kernel="power_law"`` the exact sum over the
+path's stored incidents), the exact OU steps, thinning, the filter jumps, the
 relaxed switches, the counts, the jump quadratic variation, the incident report, the eight
 reward components and the intensity at the interval end. Only the bookkeeping of the new state
 is left to torch, in the code that serves both.
@@ -54,7 +55,7 @@ CONSTANTS = (
     "uniform_scale", "one", "zero", "half", "minus_two", "running_linear", "running_tanh",
     "tanh_center", "ai_fixed_cost", "terminal_linear", "terminal_tanh", "human_fixed_cost",
     "human_action_cost", "human_effort_cost", "switch_rate_cost_half", "interval_length",
-    "switch_fee", "qv_half",
+    "switch_fee", "qv_half", "kernel_rho", "minus_kernel_beta",
 )
 _M1, _M2, _MASK = 0x85EBCA6B, 0xC2B2AE35, 0xFFFFFFFF
 
@@ -88,10 +89,18 @@ def _poisson_count(cdf, u):  # pragma: no cover (compiled)
     return count
 
 
+def _power_sum(times, stored, now, rho, minus_beta, one):  # pragma: no cover (compiled)
+    """The power law's ``H`` at ``now`` of the first ``stored`` incident ``times``."""
+    h = one - one
+    for slot in range(min(stored, times.shape[0])):
+        h += (one + rho * (now - times[slot])) ** minus_beta
+    return h
+
+
 def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, counts,
-              microstep, keys, a, e, nu, step_table, candidate_table, candidate_cdf, switch_cdf,
-              pairs, tails, components, human_time, diffusion_qv, jump_qv, switches, intensity,
-              ages, mask, invalid):  # pragma: no cover (compiled)
+              history, microstep, keys, a, e, nu, step_table, candidate_table, candidate_cdf,
+              switch_cdf, pairs, tails, components, human_time, diffusion_qv, jump_qv, switches,
+              intensity, ages, mask, invalid):  # pragma: no cover (compiled)
     (baseline_s, baseline_a, a_ss, a_sa, a_as, a_aa, ai_keep_effort, x_drift_gain, x_decay,
      r_decay, x_noise, r_noise, sigma0, sigma1, gamma0, gamma1, error_vol_base, error_vol_gain,
      error_vol_half, action_max, x_low, x_high, inv_dx, top_cell, dt, incident_bound,
@@ -99,9 +108,11 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
      two_pi, uniform_scale, one, zero, half, minus_two, running_linear, running_tanh,
      tanh_center, ai_fixed_cost, terminal_linear, terminal_tanh, human_fixed_cost,
      human_action_cost, human_effort_cost, switch_rate_cost_half, interval_length, switch_fee,
-     qv_half) = c
+     qv_half, kernel_rho, minus_kernel_beta) = c
     n = x.shape[0]
     K = weights.shape[0]
+    exact = history.shape[2] > 0  # the power law over the stored incidents, not the filters
+    history_capacity = history.shape[2]
     capacity = candidate_cdf.shape[0] - 1
     report = ages.shape[2]
     for p in numba.prange(n):
@@ -141,9 +152,16 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
             sigma = sigma_base * sigma1 + sigma0
             h_s = zero
             h_a = zero
-            for k in range(K):
-                h_s += zp[0, k] * weights[k]
-                h_a += zp[1, k] * weights[k]
+            if exact:
+                now = np.float32(m) * dt
+                h_s = _power_sum(history[p, 0], int(counts[p, 0]), now, kernel_rho,
+                                 minus_kernel_beta, one)
+                h_a = _power_sum(history[p, 1], int(counts[p, 1]), now, kernel_rho,
+                                 minus_kernel_beta, one)
+            else:
+                for k in range(K):
+                    h_s += zp[0, k] * weights[k]
+                    h_a += zp[1, k] * weights[k]
             lam_s = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
             lam_a = baseline_a + keep * (h_s * a_as + h_a * a_aa)
             lam_max = max(lam_max, lam_s, lam_a)
@@ -193,6 +211,11 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
                         reported_a += 1
                     for k in range(K):
                         zp[channel, k] += np.exp(-age * rates[k])
+                    slot = int(counts[p, channel])
+                    if slot < history_capacity:
+                        history[p, channel, slot] = np.float32(m + 1) * dt - age
+                    elif exact:
+                        bad = True
                     counts[p, channel] += one
                     if rank < report:
                         ages[p, channel, rank] = age + np.float32(J - 1 - j) * dt
@@ -235,9 +258,16 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
         components[p, 7] = -qv_half * qv
         h_s = zero
         h_a = zero
-        for k in range(K):
-            h_s += zp[0, k] * weights[k]
-            h_a += zp[1, k] * weights[k]
+        if exact:
+            now = np.float32(microstep[p] + J) * dt
+            h_s = _power_sum(history[p, 0], int(counts[p, 0]), now, kernel_rho,
+                             minus_kernel_beta, one)
+            h_a = _power_sum(history[p, 1], int(counts[p, 1]), now, kernel_rho,
+                             minus_kernel_beta, one)
+        else:
+            for k in range(K):
+                h_s += zp[0, k] * weights[k]
+                h_a += zp[1, k] * weights[k]
         keep = keep_human if hp else ai_keep_effort
         intensity[p, 0] = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
         intensity[p, 1] = baseline_a + keep * (h_s * a_as + h_a * a_aa)
@@ -291,7 +321,7 @@ def threads() -> int:
 def _kernel():
     """The interval kernel, compiled (or loaded from numba's cache) on first use: numba is
     imported here, and the helpers the kernel calls are compiled to be inlined into it."""
-    global numba, _uniform, _poisson_count
+    global numba, _uniform, _poisson_count, _power_sum
     if not _KERNEL:
         if not available():
             raise ImportError(
@@ -306,6 +336,7 @@ def _kernel():
         _uniform = numba.njit(inline="always")(getattr(_uniform, "py_func", _uniform))
         _poisson_count = numba.njit(inline="always")(getattr(_poisson_count, "py_func",
                                                              _poisson_count))
+        _power_sum = numba.njit(inline="always")(getattr(_power_sum, "py_func", _power_sum))
         _KERNEL.append(numba.njit(parallel=True, cache=True, fastmath=False)(_interval))
     return _KERNEL[0]
 
@@ -360,6 +391,7 @@ class CompiledInterval:
             "switch_rate_cost_half": 0.5 * p.switch_rate_cost,
             "interval_length": sim.steps_per_decision * p.microstep,
             "switch_fee": p.switch_fee_scaled, "qv_half": 0.5 * p.qv_penalty,
+            "kernel_rho": p.kernel_rho, "minus_kernel_beta": -p.kernel_beta,
         }
         self.constants = tuple(np.float32(values[name]) for name in CONSTANTS)
         self.tables = tuple(_array(t) for t in (
@@ -379,6 +411,7 @@ class CompiledInterval:
         human = state.regime == HUMAN
         z = state.z.contiguous().clone()
         counts = state.counts.clone()
+        history = state.history.contiguous().clone()
         human_time, diffusion_qv, jump_qv, switches = (
             torch.empty(n, dtype=dtype) for _ in range(4)
         )
@@ -390,8 +423,8 @@ class CompiledInterval:
         invalid = torch.empty(n, dtype=torch.bool)
         numba.set_num_threads(threads())
         _kernel()(self.constants, J, sim.steps_per_episode, *self.tables, *(_array(v) for v in (
-            x, r, rec, human, z, counts, state.microstep, sim.noise.key_bits(state.key), a, e,
-            nu,
+            x, r, rec, human, z, counts, history, state.microstep, sim.noise.key_bits(state.key),
+            a, e, nu,
         )), *self.draws, *(_array(v) for v in (
             components, human_time, diffusion_qv, jump_qv, switches, intensity, ages, mask,
             invalid,
@@ -400,5 +433,5 @@ class CompiledInterval:
             x=x, r=r, z=z, recommendation=rec, human=human.to(dtype),
             reward_components=components, human_time=human_time, diffusion_qv=diffusion_qv,
             counts=counts, jump_qv=jump_qv, switches=switches, intensity=intensity,
-            incident_ages=ages, incident_mask=mask, invalid=invalid, history=state.history,
+            incident_ages=ages, incident_mask=mask, invalid=invalid, history=history,
         )

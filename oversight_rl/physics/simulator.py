@@ -207,11 +207,6 @@ class Simulator:
                 f"microstep='compiled' simulates one agent; allowed with agents={self.agents}: "
                 "microstep='eager'"
             )
-        if microstep == "compiled" and p.kernel == "power_law":
-            raise ValueError(
-                "microstep='compiled' simulates the mixture kernel; allowed with "
-                "kernel='power_law': microstep='eager'"
-            )
         self.power_law = p.kernel == "power_law"
         self.history_capacity = int(p.history_capacity) if self.power_law else 0
         self.microstep = microstep
