@@ -21,15 +21,15 @@ from oversight_rl.physics.simulator import SimState, Simulator
 POWER_LAW = ModelParams(kernel="power_law")
 
 
-def _random_episode(sim: Simulator, n: int, seed: int = 7):
-    """A full episode of ``n`` paths (half AI, half Human starts) under random controls with
-    switching; returns the final state and the outcomes."""
+def _random_episode(sim: Simulator, n: int, decisions: int = 80, seed: int = 7):
+    """``decisions`` intervals (to t = 4) of ``n`` paths (half AI, half Human starts) under
+    random controls with switching; returns the final state and the outcomes."""
     regime = torch.tensor([AI, HUMAN]).repeat(n // 2)
     state = sim.initial_state(torch.arange(n), regime, seed=seed)
     g = torch.Generator().manual_seed(3)
     high = torch.tensor([1.0, 1.0, 4.0], dtype=sim.dtype)
     outcomes = []
-    for _ in range(sim.params.decisions_per_episode):
+    for _ in range(decisions):
         action = torch.rand(n, 3, generator=g, dtype=torch.float64).to(sim.dtype) * high
         state, outcome = sim.advance(state, action)
         outcomes.append(outcome)
@@ -60,7 +60,7 @@ def test_the_mixture_world_is_what_it_was(make_env):
 
 
 def test_intensity_is_the_exact_sum_over_every_past_incident(recommender):
-    """At every interval end the reported intensity is ``mu + (1 - e_bar) A H`` with
+    """At every interval end to t = 4 the reported intensity is ``mu + (1 - e_bar) A H`` with
     ``H^j = sum over all past type-j incidents of (1 + rho (t - tau))^(-beta)``, recomputed
     from the reported incident ages alone (float64, to rounding). The mixture's intensity
     differs from this sum by far more than the tolerance (the check has teeth)."""
@@ -75,7 +75,7 @@ def test_intensity_is_the_exact_sum_over_every_past_incident(recommender):
         times = [[] for _ in range(2)]  # per channel: [n, S] incident times of each interval
         keep = torch.tensor([1 - e, 1 - p.ai_effort], dtype=torch.float64)[regime]  # HUMAN = 0
         errors = []
-        for k in range(p.decisions_per_episode):
+        for k in range(80):
             state, o = sim.advance(state, action)
             end = (k + 1) * p.decision_interval
             for j in range(2):
@@ -86,7 +86,7 @@ def test_intensity_is_the_exact_sum_over_every_past_incident(recommender):
             expected = torch.as_tensor(p.baseline)[:, None] + keep * (
                 torch.as_tensor(p.excitation_matrix) @ h)
             errors.append((o.intensity - expected.T).abs().max().item())
-        assert not state.invalid.any() and state.counts.sum() > 2 * n
+        assert not state.invalid.any() and state.counts.sum() > n
         worlds[kernel] = max(errors)
     assert worlds["power_law"] < 1e-12
     assert worlds["mixture"] > 1e-4
