@@ -13,6 +13,7 @@ import pytest
 import torch
 from helpers import assert_mean_close
 
+from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.kernel import fit_kernel
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
@@ -186,3 +187,8 @@ def test_history_overflow_invalidates_the_path(recommender):
 def test_bad_kernel_settings_raise_naming_the_field(settings, message):
     with pytest.raises(ValueError, match=message):
         ModelParams(**settings)
+
+
+def test_a_power_law_run_is_not_recorded_as_the_baseline():
+    assert configuration_label(ModelParams()) == "baseline"
+    assert configuration_label(ModelParams(kernel="power_law")) == "baseline, power_law kernel"

@@ -26,8 +26,11 @@ CONFIGURATIONS: dict[str, tuple[float, float, float]] = {
 BASELINE = "baseline"
 
 def configuration_label(params) -> str:
-    """The sensitivity configuration of model parameters (``label_of`` their multipliers)."""
-    return label_of(tuple(getattr(params, name) for name in MULTIPLIERS))
+    """The sensitivity configuration of model parameters (``label_of`` their multipliers), with
+    the kernel named when it is not the simulator's mixture (a run in the exact power-law world
+    is never recorded as the baseline)."""
+    label = label_of(tuple(getattr(params, name) for name in MULTIPLIERS))
+    return label if params.kernel == "mixture" else f"{label}, {params.kernel} kernel"
 
 
 def label_of(multipliers: Sequence[float]) -> str:
