@@ -34,6 +34,7 @@ from torch import nn
 from torch.distributions.normal import Normal
 
 import oversight_rl.envs  # noqa: F401 (registers the Gymnasium id)
+from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.envs import EnvSpec
 from oversight_rl.envs.gym import ENV_ID
 from oversight_rl.evaluation import Evaluator, PureAIPolicy
@@ -64,9 +65,47 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--horizon", type=float, default=ModelParams().horizon)
     p.add_argument("--smoke", action="store_true", help="a tiny run of the whole script")
     args = p.parse_args(argv)
-    if args.smoke:
-        vars(args).update(SMOKE)
+    if args.smoke:  # the tiny run's sizes for the flags not given (the given ones kept)
+        p.set_defaults(**SMOKE)
+        args = p.parse_args(argv)
+    try:
+        check_args(args)
+    except ValueError as err:
+        p.error(str(err))
     return args
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Refuse, before any training, a setting the run cannot use (``ValueError`` naming the
+    flag and its allowed range)."""
+    for name, low, high, kw in (
+            ("num_envs", 1, None, {"integer": True}), ("num_steps", 1, None, {"integer": True}),
+            ("update_epochs", 1, None, {"integer": True}),
+            ("eval_paths", 2, None, {"integer": True}),
+            ("learning_rate", 0.0, None, {"low_open": True}), ("gamma", 0.0, 1.0, {}),
+            ("gae_lambda", 0.0, 1.0, {}), ("clip_coef", 0.0, None, {"low_open": True}),
+            ("ent_coef", 0.0, None, {}), ("vf_coef", 0.0, None, {}),
+            ("max_grad_norm", 0.0, None, {"low_open": True}),
+            ("clip", 0.0, None, {"low_open": True})):
+        check_range(_flag(name), getattr(args, name), low, high, **kw)
+    batch = args.num_envs * args.num_steps
+    rollout = f" (one rollout: --num-envs x --num-steps = {batch:,} transitions)"
+    for name, high in (("total_timesteps", None), ("minibatch_size", batch)):
+        try:
+            check_range(_flag(name), getattr(args, name), batch if high is None else 1, high,
+                        integer=True)
+        except ValueError as err:
+            raise ValueError(f"{err}{rollout}") from None
+    check_seed("--seed", args.seed)
+    check_seed("--eval-seed", args.eval_seed)
+    try:
+        ModelParams(horizon=args.horizon)
+    except ValueError as err:
+        raise ValueError(f"--horizon={args.horizon!r}: {err}") from None
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
 
 
 def layer_init(layer: nn.Linear, std: float = np.sqrt(2), bias: float = 0.0) -> nn.Linear:
@@ -79,7 +118,8 @@ class RunningNorm:
     """Observations centred and scaled by the running mean and variance of those seen."""
 
     def __init__(self, dim: int, epsilon: float = 1e-8):
-        self.mean, self.var, self.count, self.epsilon = torch.zeros(dim), torch.ones(dim), 1e-4, epsilon
+        self.mean, self.var = torch.zeros(dim), torch.ones(dim)
+        self.count, self.epsilon = 1e-4, epsilon
 
     def update(self, x: torch.Tensor) -> None:
         mean, var, n = x.mean(0), x.var(0, correction=0), x.shape[0]
@@ -124,6 +164,8 @@ def main(argv=None) -> dict:
     iterations = args.total_timesteps // batch_size
     torch.manual_seed(args.seed)
     params = ModelParams(horizon=args.horizon)
+    evaluator = Evaluator(EnvSpec(params), paths=args.eval_paths, seed=args.eval_seed,
+                          progress=False)  # before the training: its settings checked first
 
     envs = gymnasium.make_vec(ENV_ID, num_envs=args.num_envs,
                               vectorization_mode="vector_entry_point", params=params,
@@ -155,7 +197,8 @@ def main(argv=None) -> dict:
     returns_seen = []  # undiscounted episode returns (the objective) of the training paths
     episode_return = np.zeros(args.num_envs)
     for iteration in range(1, iterations + 1):
-        optimizer.param_groups[0]["lr"] = (1.0 - (iteration - 1.0) / iterations) * args.learning_rate
+        frac = 1.0 - (iteration - 1.0) / iterations
+        optimizer.param_groups[0]["lr"] = frac * args.learning_rate
 
         for step in range(args.num_steps):
             obs[step], dones[step] = next_obs, next_done
@@ -174,7 +217,8 @@ def main(argv=None) -> dict:
             running_return[done] = 0.0
             scaled = torch.as_tensor(reward, dtype=torch.float32) / return_norm.var.sqrt()
             rewards[step] = scaled.clamp(-args.clip, args.clip)
-            next_obs, next_done = torch.as_tensor(next_obs), torch.as_tensor(done, dtype=torch.float32)
+            next_obs = torch.as_tensor(next_obs)
+            next_done = torch.as_tensor(done, dtype=torch.float32)
             norm.update(next_obs)
             next_obs = norm(next_obs).clamp(-args.clip, args.clip)
 
@@ -198,12 +242,13 @@ def main(argv=None) -> dict:
         b_returns = returns.reshape(-1)
         for _ in range(args.update_epochs):
             for mb in torch.randperm(batch_size).split(args.minibatch_size):
-                _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb], b_actions[mb])
+                _, newlogprob, entropy, newvalue = agent.get_action_and_value(b_obs[mb],
+                                                                              b_actions[mb])
                 ratio = (newlogprob - b_logprobs[mb]).exp()
                 mb_adv = b_advantages[mb]
                 mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
-                pg_loss = torch.max(-mb_adv * ratio,
-                                    -mb_adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+                clipped = ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)
+                pg_loss = torch.max(-mb_adv * ratio, -mb_adv * clipped).mean()
                 v_loss = 0.5 * ((newvalue.view(-1) - b_returns[mb]) ** 2).mean()
                 loss = pg_loss - args.ent_coef * entropy.mean() + v_loss * args.vf_coef
                 optimizer.zero_grad()
@@ -225,8 +270,6 @@ def main(argv=None) -> dict:
             v = agent.actor_mean(norm(td["observation"]).clamp(-args.clip, args.clip))
         return td.set("action", to_physical(v))
 
-    evaluator = Evaluator(EnvSpec(params), paths=args.eval_paths, seed=args.eval_seed,
-                          progress=False)
     report = {"transitions": iterations * batch_size, "train_seconds": seconds}
     for name, pol in (("cleanrl_ppo", policy), ("pure_ai", PureAIPolicy())):
         report[name] = {start: s["objective"] for start, s in
@@ -235,7 +278,8 @@ def main(argv=None) -> dict:
           f"{args.eval_paths:,} common-noise paths per start (90% interval):")
     for name in ("cleanrl_ppo", "pure_ai"):
         for start, o in report[name].items():
-            print(f"  {name:12s} {start:12s} {o['mean']:.3f} [{o['ci_low']:.3f}, {o['ci_high']:.3f}]")
+            print(f"  {name:12s} {start:12s} {o['mean']:.3f} "
+                  f"[{o['ci_low']:.3f}, {o['ci_high']:.3f}]")
     return report
 
 
