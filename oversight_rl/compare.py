@@ -7,20 +7,21 @@ Each folder contributes its ``summary.json`` under the method name of its ``run_
 (a training run also contributes the benchmarks of its ``benchmarks.json``, e.g. Pure AI). The
 output folder receives ``table.md`` (objective of every method from both starts with 90%
 intervals, then all statistics, then the checkpoint selection of each trained method) and
-``method_comparison.png``, with ``development_curves.png`` when a folder is a training run. For a comparison on common noise
-the runs must share the evaluation seed (2024 by default everywhere) and the number of paths;
-the command checks the path counts.
+``method_comparison.png``, with ``development_curves.png`` when a folder is a training run.
+For a comparison on common noise the runs must share the evaluation seed (2024 by default
+everywhere) and the number of paths; the command checks the path counts. A folder given twice,
+a calibration run, or a file of a run folder that is not what its run writes is refused,
+naming it.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 from pathlib import Path
 
 from oversight_rl.analysis import report
-from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.evaluation.summary import check_statistics, read_json_object, read_summary
 from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import claim
 from oversight_rl.runs.record import RunRecord
@@ -29,16 +30,6 @@ log = logging.getLogger(__name__)
 
 
 TRAINING_FIELDS = ("transitions", "best_transitions", "best_dev_value", "dev_history")
-
-
-def _json(path: Path) -> dict:
-    """A JSON file of a run folder (``benchmarks.json``), or ``ValueError`` naming the file if
-    it is not JSON."""
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"compare: {path} is not valid JSON ({err}); is the run "
-                         "finished, or was the file cut short?") from None
 
 
 def _distinct(labelled: list[tuple[str, Path, dict, bool]]) -> list[str | None]:
@@ -63,22 +54,41 @@ def collect(folders: list[Path]) -> tuple[dict[str, dict], set[int], dict[str, d
     ``{method: training fields of run_info.json}`` of the folders that are training runs. Two
     runs of the same method are both kept, each labelled with its folder."""
     results, paths, trained = [], set(), []
+    seen: dict[Path, Path] = {}
     for folder in folders:
+        if folder.resolve() in seen:
+            raise ValueError(f"compare: {folder} is given twice (as {seen[folder.resolve()]}); "
+                             "allowed: each run folder once")
+        seen[folder.resolve()] = folder
         record = RunRecord.read(folder, "compare")
         info = record.fields if record is not None else {}
         summary = read_summary(folder, "compare")
         method = record.method if record is not None else folder.name
         results.append((method, folder, summary, False))
         if info.get("dev_history"):
-            trained.append((method, folder, {key: info[key] for key in TRAINING_FIELDS}))
+            trained.append((method, folder, _training_fields(folder, info)))
         benchmarks = folder / "benchmarks.json"
         if benchmarks.exists():
-            results += [(name, folder, value, True) for name, value in _json(benchmarks).items()]
+            for name, value in read_json_object(benchmarks, "compare").items():
+                check_statistics(benchmarks, value if isinstance(value, dict) else {name: value},
+                                 "compare")
+                results.append((name, folder, value, True))
         paths |= {s["n_paths"] + s["invalid_paths"] for s in summary.values()}
     labels = _distinct(results)
     label_of = {(m, f): lab for (m, f, _, _), lab in zip(results, labels, strict=True)}
     summaries = {lab: v for (_, _, v, _), lab in zip(results, labels, strict=True) if lab}
     return summaries, paths, {label_of[m, f]: value for m, f, value in trained}
+
+
+def _training_fields(folder: Path, info: dict) -> dict:
+    """The training fields of a training run's record, or ``ValueError`` naming the file."""
+    missing = [key for key in TRAINING_FIELDS if key not in info]
+    if missing or not isinstance(info["dev_history"], list):
+        what = (f"lacks {', '.join(missing)}" if missing
+                else f"has a {type(info['dev_history']).__name__} for dev_history")
+        raise ValueError(f"compare: {folder / 'run_info.json'} {what}; allowed: the record a "
+                         "training run writes (dev_history a list of evaluations)")
+    return {key: info[key] for key in TRAINING_FIELDS}
 
 
 @entry_point

@@ -8,26 +8,23 @@ Writes ``table.md``, ``table.csv``, ``contrasts.csv``, ``figures/sensitivity.png
 configuration ran with several training seeds (``experiment=seeds``), ``seeds.md`` and
 ``seeds.csv`` into ``--out`` (default: ``<folder>/study``); see
 :mod:`oversight_rl.analysis.study`. A failed job, an invalid run, an unpaired run or a missing
-configuration is named in the tables and on the console, and the command then exits 1 (the
-tables are written all the same).
+configuration is named in the tables and on the console, and the command then exits 1 with an
+``error:`` line that counts them (the tables are written all the same).
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
-import sys
 from pathlib import Path
 
 from oversight_rl.analysis.study import load_study
 from oversight_rl.analysis.study_report import write_study
+from oversight_rl.evaluation.summary import InvalidRunError
 from oversight_rl.runs.cli import entry_point
 from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)
-
-EXIT_PROBLEMS = 1
-
 
 @entry_point
 def main(argv: list[str] | None = None) -> None:
@@ -52,8 +49,9 @@ def main(argv: list[str] | None = None) -> None:
     if study.problems:
         log.warning("%d problem(s):\n%s", len(study.problems),
                     "\n".join(f"  {p}" for p in study.problems))
-        sys.stdout.flush()
-        raise SystemExit(EXIT_PROBLEMS)
+        raise InvalidRunError(f"study: {len(study.problems)} problem(s) in {args.folder} (listed "
+                              f"above and in the tables, written all the same), the first: "
+                              f"{study.problems[0]}")
 
 
 if __name__ == "__main__":

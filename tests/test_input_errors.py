@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -140,6 +141,47 @@ def test_compare_names_a_truncated_summary_and_keeps_two_runs_of_one_method(tmp_
     edited.write_text(edited.read_text().replace('"mean": -3.0', '"mean": NaN'))
     with pytest.raises(ValueError, match=r"ai_start.objective.mean is not a finite number"):
         collect([tmp_path / "b" / "run"])
+
+
+def test_compare_refuses_what_is_not_an_evaluated_run_naming_the_file(tmp_path):
+    stats = {"n_paths": 16, "invalid_paths": 0, "objective": {"mean": -1.0}}
+    run = tmp_path / "run"
+    run.mkdir()
+    write_summary(run, {"ai_start": stats}, 0.0)
+    (run / "run_info.json").write_text(json.dumps({"method": "Hawkes-PPO"}))
+    with pytest.raises(ValueError, match=f"{run} is given twice"):
+        collect([run, tmp_path / "." / "run"])
+    info, summary = run / "run_info.json", run / "summary.json"
+    good = summary.read_text()
+    for text, refusal in (
+            ('{"status": {"valid": true}, "method": "calibration", "estimates": {}}',
+             f"{run} is a calibration run"),
+            ("[]", f"{summary} holds a list"),
+            ('{"status": {}, "ai_start": {}}', f"{summary}: its status {{}} is not a run's"),
+            ('{"status": 5, "ai_start": 5}', f"{summary}: its status 5 is not a run's"),
+            ('{"status": {"valid": true}, "ai_start": {"objective": 1}}',
+             f"{summary}: 'ai_start' is not a start's statistics")):
+        summary.write_text(text)
+        with pytest.raises(ValueError, match=re.escape(refusal)):
+            collect([run])
+    summary.write_bytes(bytes(range(256)))
+    with pytest.raises(ValueError, match=f"{summary} is not valid JSON"):
+        collect([run])
+    summary.write_text(good)
+    (run / "benchmarks.json").write_text("[]")
+    with pytest.raises(ValueError, match=re.escape(f"{run / 'benchmarks.json'} holds a list")):
+        collect([run])
+    (run / "benchmarks.json").write_text('{"pure_ai": 3}')
+    with pytest.raises(ValueError, match="'pure_ai' is not a start's statistics"):
+        collect([run])
+    (run / "benchmarks.json").unlink()
+    info.write_text(json.dumps({"method": "Hawkes-PPO", "dev_history": "not a list"}))
+    with pytest.raises(ValueError, match=re.escape(f"{info} lacks transitions")):
+        collect([run])
+    info.write_text(json.dumps({"method": "Hawkes-PPO", "dev_history": "x", "transitions": 1,
+                                "best_transitions": 1, "best_dev_value": 0.0}))
+    with pytest.raises(ValueError, match=re.escape(f"{info} has a str for dev_history")):
+        collect([run])
 
 
 # ------------------------------------------------------------------ silent wrong results

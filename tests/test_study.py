@@ -325,10 +325,15 @@ def test_the_command_line_names_every_problem(synthetic, tmp_path, caplog, capsy
     with pytest.raises(SystemExit) as exit_info:
         main([str(root), "--out", str(tmp_path / "cli"), "--no-figures"])
     assert exit_info.value.code == 1
-    out = caplog.text + capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = caplog.text + captured.out
     for text in ("6_switch_fee_2_seed10", "7_human_cost_0.75_seed10", "switch_fee_0.5",
-                 "excitation_1.5_human_cost_1.25"):
+                 "excitation_1.5_human_cost_1.25", "UNREADABLE record of job 8_excitation_0.5"):
         assert text in out
+    listed = caplog.text.split(" problem(s):\n")[0].split()[-1]  # the count above the list
+    (error,) = [ln for ln in captured.err.splitlines() if ln.startswith("error:")]
+    assert error.startswith(f"error: study: {listed} problem(s) in {root}")
+    assert "the first: INVALID job 6_switch_fee_2_seed10" in error
     assert (tmp_path / "cli" / "table.md").is_file()
     assert not (tmp_path / "cli" / "figures").exists()
     # only the configurations found are expected with --expect found

@@ -104,6 +104,7 @@ class Job:
     experiment: str | None = None
     wall_s: float | None = None  # wall time of the run's last attempt (run_info.json)
     transitions: int | None = None
+    record_unreadable: bool = False  # run_info.json is there but not a run's record
 
     @property
     def ok(self) -> bool:
@@ -233,8 +234,9 @@ def read_job(folder: Path, root: Path) -> Job:
         )
     try:
         record = RunRecord.read(folder, "study")
-    except ValueError as err:  # the job is still tabled; its run time is unknown
+    except ValueError as err:  # the job is still tabled (a problem): its run time is unknown
         job.message = f"run_info.json unreadable ({err}); its run time is unknown"
+        job.record_unreadable = True
         record = None
     if record is not None:
         job.wall_s, job.transitions = (record.fields.get("wall_time_s"),
@@ -322,6 +324,8 @@ def load_study(root: Path | str, expect: str = "auto") -> Study:
     for job in jobs:
         if not job.ok:
             problems.append(f"{job.status.upper()} job {job.describe()}: {job.message}")
+        elif job.record_unreadable:  # tabled, but its folder was changed or cut short
+            problems.append(f"UNREADABLE record of job {job.describe()}: {job.message}")
         elif job.message:
             notes.append(f"{job.describe()}: {job.message}")
     study = Study(root, jobs, expected, problems, notes)

@@ -1,4 +1,5 @@
-"""Plain result files: JSON without NaN or infinities, CSV tables with their columns in order."""
+"""Plain result files: JSON without NaN or infinities, CSV tables with their columns in order;
+a run's JSON object read back naming the file when it is not one."""
 
 from __future__ import annotations
 
@@ -21,6 +22,21 @@ def _plain(value):
 
 def write_json(path: Path, data) -> None:
     path.write_text(json.dumps(_plain(data), indent=2, allow_nan=False) + "\n")
+
+
+def read_json_object(path: Path, what: str = "run") -> dict:
+    """A run folder's JSON file that holds an object, or ``ValueError`` naming the file (not
+    JSON, not text, or another JSON value: the file was cut short or changed)."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, or "
+                         "was the file cut short?") from None
+    if not isinstance(data, dict):  # the file's content is wrong, not an argument
+        raise ValueError(  # noqa: TRY004
+            f"{what}: {path} holds a {type(data).__name__}; allowed: the JSON object a run "
+            "writes")
+    return data
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:

@@ -3,11 +3,10 @@ then the statistics of each start; written and read here."""
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
-from oversight_rl.common.files import write_json
+from oversight_rl.common.files import read_json_object, write_json
 
 SUMMARY_HEAD = ("status", "method", "configuration", "commit")  # summary.json's first keys
 
@@ -99,23 +98,41 @@ def read_summary(folder: Path | str, what: str = "run", allow_invalid: bool = Fa
     path = Path(folder) / "summary.json"
     if not path.is_file():
         raise ValueError(f"{what}: {folder} has no summary.json (not a finished run folder)")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, or "
-                         "was the file cut short?") from None
+    data = read_json_object(path, what)
     bad = _non_finite(data)
     if bad:  # write_json refuses NaN and infinities: the file was changed or corrupted
         raise ValueError(f"{what}: {path}: {bad} is not a finite number (a summary.json this "
                          "package writes has only finite numbers or null)")
+    if data.get("method") == "calibration":
+        raise ValueError(f"{what}: {folder} is a calibration run (its summary.json holds the "
+                         "fit's estimates, not evaluation statistics); allowed: the folder of "
+                         "an evaluate, train, solve or maps run")
     status = data.pop("status", None)
     for key in SUMMARY_HEAD[1:]:
         data.pop(key, None)
     if status is None:
         raise ValueError(f"{what}: {path} has no run status (written by an older version)")
+    if not (isinstance(status, dict) and isinstance(status.get("valid"), bool)):
+        raise ValueError(  # noqa: TRY004 (the file's content is wrong, not an argument)
+            f"{what}: {path}: its status {str(status)[:60]} is not a run's (a JSON object with "
+            "valid: true or false)")
+    check_statistics(path, data, what)
     if not status["valid"] and not allow_invalid:
         raise ValueError(f"{what}: {folder} is an invalid run ({status_line(status)})")
     return data
+
+
+def check_statistics(path: Path, summary: dict, what: str = "run") -> None:
+    """Refuse (``ValueError`` naming the file and the key) a ``{start: statistics}`` whose
+    entries are not a start's statistics (an object with its path counts)."""
+    if not summary:
+        raise ValueError(f"{what}: {path} holds no start's statistics")
+    for start, stats in summary.items():
+        if not (isinstance(stats, dict) and all(
+                isinstance(stats.get(k), (int, float)) and not isinstance(stats.get(k), bool)
+                for k in ("n_paths", "invalid_paths"))):
+            raise ValueError(f"{what}: {path}: {start!r} is not a start's statistics (an "
+                             "object with n_paths, invalid_paths and the statistics)")
 
 
 def _non_finite(value, key: str = "") -> str | None:

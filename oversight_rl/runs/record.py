@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import json
 import os
 import platform
 import shlex
@@ -20,7 +19,7 @@ import torch
 import torchrl
 
 import oversight_rl
-from oversight_rl.common.files import write_json
+from oversight_rl.common.files import read_json_object, write_json
 from oversight_rl.physics import compiled
 
 RECORD_FILE = "run_info.json"
@@ -117,16 +116,7 @@ class RunRecord:
         path = Path(folder) / RECORD_FILE
         if not path.is_file():
             return None
-        try:
-            fields = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            raise ValueError(f"{what}: {path} is not valid JSON ({err}); is the run finished, "
-                             "or was the file cut short?") from None
-        if not isinstance(fields, dict):  # the file's content is wrong, not an argument
-            raise ValueError(  # noqa: TRY004
-                f"{what}: {path} holds a {type(fields).__name__}; allowed: the JSON object a "
-                "run writes")
-        return cls(Path(folder), fields)
+        return cls(Path(folder), read_json_object(path, what))
 
     @property
     def path(self) -> Path:

@@ -166,7 +166,8 @@ def derive_fixtures(t: Path) -> None:
     if ev.is_dir():
         def broken(name: str, file: str, text: str | bytes | None) -> None:
             dst = fx / name
-            shutil.copytree(ev, dst, dirs_exist_ok=True)
+            shutil.rmtree(dst, ignore_errors=True)  # a kept temp folder's copy (--tmp) too
+            shutil.copytree(ev, dst)
             target = dst / file
             if text is None:  # a folder in the file's place
                 target.unlink(missing_ok=True)
@@ -496,8 +497,9 @@ def build_cases(t: Path) -> list[Case]:
                  "--out", str(runs / "sd02")], ["calibration", "multi_calib", "0_seed=0"],
         note="a multirun of calibrations")
     cli("sd03", [St, str(fx / "multi_eval"), "--expect", "found", "--no-figures",
-                 "--out", str(runs / "sd03")], ["multi_eval", "evaluat", "0_seed=0"],
-        note="a multirun of evaluations")
+                 "--out", str(runs / "sd03")], [], valid=True, check=check_text("| 0_seed=0 |"),
+        note="valid: a multirun of evaluations (the README's evaluate --multirun over the "
+        "multipliers: comparative statics of one policy)")
     cli("sd04", [St, str(fx / "multi_list_info"), "--expect", "found", "--no-figures",
                  "--out", str(runs / "sd04")], ["run_info.json"], note="run_info.json a list")
     cli("sd05", [St, str(fx / "multi_list_summary"), "--expect", "found", "--no-figures",
@@ -530,14 +532,14 @@ def build_cases(t: Path) -> list[Case]:
             ("CalibrationConfig(max_iterations=0)", ["max_iterations"], ""),
             ("CalibrationConfig(bootstrap=-1)", ["bootstrap"], ""),
             ("CalibrationConfig(profile='kernel_rho')", ["profile"], "a string for a list"),
-            ("from oversight_rl.calibration import write_log\n"
-             f"write_log({str(t / 'w.csv')!r}, 'not a log')", ["log="], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log(ModelParams(), Schedule(), streams=0, seed=0)", ["streams"], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log(ModelParams(), Schedule(), streams=2.5, seed=0)", ["streams"], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log('baseline', Schedule(), streams=4, seed=0)", ["params"], ""),
+            (("from oversight_rl.calibration import write_log\n"
+             f"write_log({str(t / 'w.csv')!r}, 'not a log')"), ["log="], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log(ModelParams(), Schedule(), streams=0, seed=0)"), ["streams"], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log(ModelParams(), Schedule(), streams=2.5, seed=0)"), ["streams"], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log('baseline', Schedule(), streams=4, seed=0)"), ["params"], ""),
             ], start=1):
         lib(f"ty{i:02d}", CAL + call, names, note=note)
     EVL = ("from oversight_rl.evaluation import Evaluator, PureAIPolicy\n"
@@ -569,9 +571,9 @@ def build_cases(t: Path) -> list[Case]:
              ["checkpoint", "path", "123"], ""),
             ("from oversight_rl.analysis.maps import MapConfig\nMapConfig(loads='8')",
              ["maps.loads"], ""),
-            ("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
+            (("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
              "from oversight_rl.evaluation import PureAIPolicy\nfrom oversight_rl.envs import EnvSpec\n"
-             "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))",
+             "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))"),
              ["instance"], "a policy class, not an instance"),
             ], start=20):
         lib(f"ty{i:02d}", call, names, note=note)
