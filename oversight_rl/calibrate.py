@@ -2,7 +2,8 @@
 
     python -m oversight_rl.calibrate example=incidents.csv     # writes the example log, exits
     python -m oversight_rl.calibrate data=incidents.csv
-    python -m oversight_rl.calibrate data=incidents.csv calibration.level=0.95 env.params.ai_effort=0.02
+    python -m oversight_rl.calibrate data=incidents.csv calibration.level=0.95 \\
+        env.params.ai_effort=0.02
 
 The log's format is docs/calibration.md's. ``env.params`` is the model the likelihood uses (its
 kernel-fit grid, filter rates and AI-regime effort) and whose other parameters the calibrated
@@ -74,7 +75,7 @@ def run(cfg: DictConfig, run_dir: Path) -> Calibration | None:
         write_example(Path(cfg.example))
         remove_startup_leftovers()  # no run: no run folder (its log is empty: print, not log)
         return None
-    if cfg.get("data") is None:
+    if cfg.get("data") in (None, ""):
         raise ValueError("data is not set: data=<incident log.csv> (docs/calibration.md; "
                          "example=incidents.csv writes an example log)")
     claim(run_dir)

@@ -2,7 +2,7 @@
 
     python -m oversight_rl.maps checkpoint=outputs/reports/hawkes_ppo/best.pt \\
         oracle=outputs/reports/oracle
-    python -m oversight_rl.maps policy=dgm policy.run_dir=outputs/reports/oracle   # the oracle alone
+    python -m oversight_rl.maps policy=dgm policy.run_dir=outputs/reports/oracle  # the oracle alone
     python -m oversight_rl.maps checkpoint=<best.pt> maps.times=[2,6] maps.loads=6
 
 The run folder (``outputs/maps/<policy>/<date>``) receives, for the policy and (with
@@ -98,13 +98,17 @@ def rule_table(maps: list[DelegationMap]) -> str:
 
 
 def shortfall_table(shortfalls: dict[str, Shortfall]) -> str:
+    """The shortfall rows as a markdown table; a load bin without paths says so (its mean and
+    interval are undefined), as does one path's (no interval)."""
     lines = [("| start | largest disagreement load k | paths | share | mean difference [90% CI] "
               "| contribution |"), "| --- | --- | --- | --- | --- | --- |"]
     for s in shortfalls.values():
         for r in s.rows():
+            mean = ("no paths" if r["paths"] == 0 else f"{r['mean_difference']:+.3f} "
+                    + ("(one path: no interval)" if r["paths"] == 1
+                       else f"[{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]"))
             lines.append(f"| {r['start']} | {r['disagreement_k']} | {r['paths']} | "
-                         f"{r['share']:.3f} | {r['mean_difference']:+.3f} [{r['ci_low']:+.3f}, "
-                         f"{r['ci_high']:+.3f}] | {r['contribution']:+.3f} |")
+                         f"{r['share']:.3f} | {mean} | {r['contribution']:+.3f} |")
     return "\n".join(lines)
 
 
@@ -123,6 +127,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         policy = load_policy(cfg.checkpoint)
     else:
         policy = as_policy(instantiate(cfg.policy))
+    policy.check_params(spec.params)  # its settings against the model's, before any map
     oracle = None
     if cfg.get("oracle"):
         from oversight_rl.dgm.checkpoint import load_oracle  # the DGM stack only if needed
@@ -159,10 +164,11 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         write_json(run_dir / "shortfall.json", {s: v.rows() for s, v in shortfalls.items()})
         plot_shortfall(shortfalls, (found[0].name, found[1].name),
                        run_dir / "figures" / "shortfall.png")
+        differences = shortfall_table(shortfalls)
         body = (f"{rules}\n\nPaired objective difference {found[0].name} - {found[1].name} "
                 f"on {settings.paths} common-noise paths per start (seed {settings.seed}), by "
-                f"the largest load at which the two disagree on a path:\n\n{shortfall_table(shortfalls)}")
-        log.info("shortfall against %s:\n%s", found[1].name, shortfall_table(shortfalls))
+                f"the largest load at which the two disagree on a path:\n\n{differences}")
+        log.info("shortfall against %s:\n%s", found[1].name, differences)
     summary = evaluator.summarise(records)
     table = format_table({f"{policy!r} / {s}": v for s, v in summary.items()}, markdown=True)
     wall = time.perf_counter() - began

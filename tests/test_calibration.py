@@ -10,6 +10,7 @@ import json
 import logging
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -51,10 +52,10 @@ from oversight_rl.calibration.simulate import (
     Schedule,
     simulate_log,
 )
-from oversight_rl.physics import AI, HUMAN, ModelParams
-from oversight_rl.physics.kernel import fit_kernel, fit_shape
 from oversight_rl.common.files import write_json
 from oversight_rl.evaluation.summary import read_summary
+from oversight_rl.physics import AI, HUMAN, ModelParams
+from oversight_rl.physics.kernel import fit_kernel, fit_shape
 
 PARAMS = ModelParams()
 TRUE = to_vector(PARAMS)
@@ -274,6 +275,45 @@ def test_a_good_log_reads_into_its_streams(tmp_path):
     assert stream.types.tolist() == [0, 1] and stream.marks[0] == 0.2 and np.isnan(stream.marks[1])
     assert stream.regimes.tolist() == [HUMAN, AI] and stream.efforts[0] == 0.5
     np.testing.assert_allclose(stream.effective_effort(0.01), [0.5, 0.01])
+
+
+def test_a_spreadsheets_byte_order_mark_is_read_and_other_encodings_are_named(tmp_path):
+    text = "\n".join(GOOD) + "\n"
+    bom = tmp_path / "bom.csv"
+    bom.write_text("\ufeff" + text)
+    assert read_log(bom).streams[0].times.tolist() == [0.7, 3.1]
+    for name, data in (("binary.csv", bytes(range(256))), ("utf16.csv", text.encode("utf-16")),
+                       ("latin1.csv", text.replace("p1", "proj\xe9t").encode("latin-1"))):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(LogFormatError, match=f"{tmp_path / name}: not UTF-8 text"):
+            read_log(tmp_path / name)
+    long = tmp_path / "long.csv"
+    long.write_text(text.replace("0.2", "0.2" + "0" * 200_000))
+    with pytest.raises(LogFormatError, match=f"{long} row 3: field larger than field limit"):
+        read_log(long)
+    with pytest.raises(LogFormatError, match=f"{tmp_path} is a folder"):
+        read_log(tmp_path)
+
+
+def test_library_calls_with_arguments_of_the_wrong_type_name_them(tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("\n".join(GOOD) + "\n")
+    for call, named in ((lambda: read_log(None), "path=None (NoneType) is not a file name"),
+                        (lambda: read_log(read_log(log)), "(IncidentLog) is not a file name"),
+                        (lambda: calibrate(str(log)), "log= is a str; allowed: an IncidentLog"),
+                        (lambda: calibrate(read_log(log), {"ai_effort": 0.1}),
+                         "base= is a dict; allowed: a ModelParams"),
+                        (lambda: calibrate(read_log(log), config={"level": 0.9}),
+                         "config= is a dict; allowed: a CalibrationConfig"),
+                        (lambda: write_log(tmp_path / "w.csv", "not a log"),
+                         "log='not a log' (str) is not an IncidentLog"),
+                        (lambda: simulate_log("baseline", Schedule(), 4, 0),
+                         "params= is a str; allowed: a ModelParams")):
+        with pytest.raises(TypeError, match=re.escape(named)):
+            call()
+    for streams in (0, 2.5):
+        with pytest.raises(ValueError, match=f"streams={streams} is out of range"):
+            simulate_log(ModelParams(), Schedule(), streams, 0)
 
 
 def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess:

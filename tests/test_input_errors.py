@@ -75,6 +75,7 @@ ONE_LINE_ERRORS = [
     ("train", ["experiment=smoke", "algo=ppo_schema"], "algo=ppo_schema is not an option"),
     ("train", ["experiment=smoke", "+model.hiden=[8]"], "model.hiden is not a setting"),
     ("solve", ["solve=smoke", "+solve.foo=1"], "solve.foo is not a setting of solve"),
+    ("calibrate", ["data="], "data is not set: data=<incident log.csv>"),
     ("bench", ["train", "--rounds", "0", "experiment=smoke"], "--rounds=0 is out of range"),
     ("bench", ["train", "--rounds", "1", "experiment=smoke", "algo=nope"],
      "algo=nope is not an option of algo"),

@@ -135,6 +135,29 @@ def test_bad_settings_are_one_clear_message():
         load_oracle(str(ORACLE), ModelParams(excitation_scale=1.5))
 
 
+def test_the_shortfall_table_says_no_paths_for_an_empty_load_bin():
+    from oversight_rl.analysis.shortfall import NEVER, Shortfall
+    from oversight_rl.maps import shortfall_table
+
+    s = Shortfall("ai_start", torch.tensor([1.0, -2.0, -4.0]), torch.tensor([NEVER, 0, 0]),
+                  torch.tensor([math.nan, 1.0, 2.0]), torch.ones(2, 2, dtype=torch.long),
+                  torch.zeros(2, 2, dtype=torch.long), 0)
+    rows = shortfall_table({"ai_start": s}).splitlines()[2:]  # all, never, k = 0, k = 1
+    assert [r.split(" | ")[1:3] for r in rows] == [["all", "3"], ["never", "1"], ["0", "2"],
+                                                   ["1", "0"]]
+    assert "| +1.000 (one path: no interval) | +0.333 |" in rows[1]
+    assert "| -3.000 [" in rows[2] and rows[3].endswith("| no paths | +0.000 |")
+    assert "nan" not in "".join(rows)
+
+
+def test_a_policy_setting_beyond_the_models_box_is_refused_before_any_map(tmp_path):
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        cfg = compose(config_name="maps", overrides=["policy=constant", "policy.switch_rate=9"])
+    with pytest.raises(ValueError, match=r"policy.switch_rate=9.0 is out of range"):
+        maps(cfg, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+
+
 SMOKE = ["experiment=smoke", "collector.envs=16", "algo.rollout_decisions=4",
          "collector.total_transitions=128", "eval.dev_interval=128", "eval.dev_paths=2",
          "eval.paths=2", "eval.progress=false", "algo.minibatch_size=32", "progress=false",

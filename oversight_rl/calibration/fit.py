@@ -270,6 +270,8 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
 
     Raises:
         ValueError: for a ``config.microstep`` that is not ``base``'s.
+        TypeError: naming the argument, for a ``log``, ``base`` or ``config`` of another type
+            (a file name for the log, a dict for the settings).
 
     Examples:
         >>> from oversight_rl.calibration.simulate import Schedule, simulate_log
@@ -278,6 +280,12 @@ def calibrate(log: IncidentLog, base: ModelParams | None = None,
         >>> fit.converged, fit.unreliable, sorted(fit.goodness)
         (True, [], ['action', 'state'])
     """
+    for name, value, kind, allowed in (
+            ("log", log, IncidentLog, "an IncidentLog (read_log(path) reads a file)"),
+            ("base", base, ModelParams, "a ModelParams or None"),
+            ("config", config, CalibrationConfig, "a CalibrationConfig or None")):
+        if not isinstance(value, kind) and (value is not None or name == "log"):
+            raise TypeError(f"{name}= is a {type(value).__name__}; allowed: {allowed}")
     return _calibrate(log, base or ModelParams(), config or CalibrationConfig(),
                       _Progress(logger.info))
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,29 +100,53 @@ def read_log(path: str | Path) -> IncidentLog:
     """Read and check an incident log (the module docstring gives the format).
 
     Raises:
-        LogFormatError: for the first bad line, naming its row and column.
+        LogFormatError: for the first bad line, naming its row and column; for a folder, or a
+            file that is not UTF-8 text (binary, compressed, UTF-16, Latin-1).
         FileNotFoundError: if there is no such file.
+        TypeError: if ``path`` is not a file name.
     """
+    if not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"path={_short(path)} ({type(path).__name__}) is not a file name; "
+                        "allowed: the file name of an incident log (str or Path)")
     path = Path(path)
-    with path.open(newline="") as handle:
+    if path.is_dir():
+        raise LogFormatError(f"{path} is a folder; allowed: an incident log file (CSV)")
+    with path.open(newline="", encoding="utf-8-sig") as handle:  # a spreadsheet's BOM skipped
         rows = csv.reader(handle)
-        header = next(rows, None)
-        if header is None:
-            raise LogFormatError(f"{path}: empty file; expected the header {','.join(COLUMNS)}")
-        header = [h.strip() for h in header]
-        if sorted(header) != sorted(COLUMNS):
-            wrong = sorted(set(header) - set(COLUMNS)) or sorted(set(COLUMNS) - set(header))
-            raise LogFormatError(f"{path} row 1: the header {','.join(header)} is not the "
-                                 f"log's (column {wrong[0] if wrong else '?'}); expected the "
-                                 f"columns {','.join(COLUMNS)} (any order)")
-        reader = _Reader(path)
-        for number, fields in enumerate(rows, start=2):
-            if not any(f.strip() for f in fields):
-                continue  # blank line
-            if len(fields) != len(header):
-                raise LogFormatError(f"{path} row {number}: {len(fields)} fields, the header "
-                                     f"has {len(header)}")
-            reader.add(number, {h: f.strip() for h, f in zip(header, fields)})
+        try:
+            return _read(path, rows)
+        except UnicodeDecodeError as err:
+            raise LogFormatError(f"{path}: not UTF-8 text (byte {err.object[err.start]:#04x}); "
+                                 "allowed: a CSV log in UTF-8 (not binary, compressed, UTF-16 "
+                                 "or Latin-1)") from None
+        except csv.Error as err:
+            raise LogFormatError(f"{path} row {rows.line_num}: {err}") from None
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _read(path: Path, rows) -> IncidentLog:
+    """The log of the CSV ``rows`` of ``path`` (:func:`read_log`)."""
+    header = next(rows, None)
+    if header is None:
+        raise LogFormatError(f"{path}: empty file; expected the header {','.join(COLUMNS)}")
+    header = [h.strip() for h in header]
+    if sorted(header) != sorted(COLUMNS):
+        wrong = sorted(set(header) - set(COLUMNS)) or sorted(set(COLUMNS) - set(header))
+        raise LogFormatError(f"{path} row 1: the header {','.join(header)} is not the "
+                             f"log's (column {wrong[0] if wrong else '?'}); expected the "
+                             f"columns {','.join(COLUMNS)} (any order)")
+    reader = _Reader(path)
+    for number, fields in enumerate(rows, start=2):
+        if not any(f.strip() for f in fields):
+            continue  # blank line
+        if len(fields) != len(header):
+            raise LogFormatError(f"{path} row {number}: {len(fields)} fields, the header "
+                                 f"has {len(header)}")
+        reader.add(number, {h: f.strip() for h, f in zip(header, fields)})
     return reader.finish()
 
 
@@ -242,6 +267,9 @@ class _Reader:
 
 def write_log(path: str | Path, log: IncidentLog) -> Path:
     """Write ``log`` in the format :func:`read_log` reads (floats exactly, by ``repr``)."""
+    if not isinstance(log, IncidentLog):
+        raise TypeError(f"log={_short(log)} ({type(log).__name__}) is not an IncidentLog; "
+                        "allowed: the log read_log or simulate_log returns")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     types = {v: k for k, v in TYPES.items()}

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from oversight_rl.calibration.log import IncidentLog, Stream
+from oversight_rl.common.checks import check_range, check_seed
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import HUMAN, initial_regimes
 from oversight_rl.physics.simulator import Simulator
@@ -62,6 +63,11 @@ def simulate_log(params: ModelParams, schedule: Schedule, streams: int, seed: in
     ``change_at`` and ``changed`` make a log that the model does not describe: from the
     decision epoch ``change_at`` on, the episodes continue under the parameters ``changed``
     (the same kernel fit; a baseline that changes halfway, say)."""
+    for name, value in (("params", params), ("changed", changed)):
+        if not isinstance(value, ModelParams) and (value is not None or name == "params"):
+            raise TypeError(f"{name}= is a {type(value).__name__}; allowed: a ModelParams")
+    check_range("streams", streams, 1, integer=True)
+    seed = check_seed("seed", seed)
     if schedule.effort_changes[0][0] != 0.0:
         raise ValueError("Schedule.effort_changes must start at time 0")
     sim = Simulator(params, recommender=recommender, dtype=torch.float64,
