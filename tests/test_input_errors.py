@@ -315,7 +315,7 @@ def test_library_inputs_get_messages_that_say_what_was_wrong():
     assert gym_env.unwrapped.params.excitation_scale == 1.5
     with pytest.raises(ValueError, match="params.excitaton_scale is not a field of ModelParams"):
         gymnasium.make("oversight_rl/TurbulentOversight-v0", params={"excitaton_scale": 1.5})
-    with pytest.raises(TypeError, match="make_env takes an EnvSpec, got ModelParams"):
+    with pytest.raises(TypeError, match=re.escape("make_env: spec= is a ModelParams (wrap it")):
         make_env(ModelParams(), 4, "split")
     with pytest.raises(ValueError, match=r"paths=200000000 needs about .* allowed: at most"):
         check_memory(ModelParams(), 200_000_000, "paths", available=2**34)

@@ -63,8 +63,23 @@ def test_a_callable_keeps_what_it_declares_of_the_contract():
 
 @pytest.mark.parametrize("bad, message", [
     (PureAIPolicy, r"policy is the class PureAIPolicy, not a policy; allowed: an instance"),
-    ("pure_ai", r"policy is a str, not a policy; allowed: a callable"),
+    ("pure_ai", r"policy='pure_ai' is a str, not a policy; allowed: a callable"),
+    (None, r"policy=None is a NoneType, not a policy"),
 ])
 def test_a_class_or_a_non_callable_is_refused_naming_the_argument(bad, message):
     with pytest.raises(TypeError, match=message):
         Evaluator(EnvSpec(), paths=2).run(bad)
+
+
+def test_the_evaluator_names_a_spec_a_policy_result_or_records_of_the_wrong_type():
+    from oversight_rl.physics.params import ModelParams
+
+    for spec, shown in (("baseline", "str"), (ModelParams(), r"ModelParams \(wrap it"),
+                        (None, "NoneType")):
+        with pytest.raises(TypeError, match=rf"Evaluator: spec= is a {shown}"):
+            Evaluator(spec)
+    evaluator = Evaluator(EnvSpec(ModelParams(horizon=0.5)), paths=2, progress=False)
+    with pytest.raises(TypeError, match=r"returned a NoneType; allowed: the tensordict"):
+        evaluator.run(lambda td: None)
+    with pytest.raises(TypeError, match=r"records='records' is a str; allowed: the"):
+        evaluator.summarise("records")

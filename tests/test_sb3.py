@@ -135,6 +135,14 @@ def test_bad_actions_and_indices_raise_one_clear_error(recommender):
         env.seed(-1)
 
 
+@pytest.mark.parametrize("num_envs", [2.5, 4.0, "4", True, None, 0])
+def test_a_number_of_envs_that_is_not_a_positive_integer_is_refused(num_envs):
+    with pytest.raises(ValueError, match=f"num_envs={num_envs!r} is out of range; allowed: "
+                                         r"integers in \[1, inf\)"):
+        TurbulentOversightSB3VecEnv(num_envs, SMALL)
+    assert TurbulentOversightSB3VecEnv(np.int64(3), SMALL).num_envs == 3
+
+
 def test_get_attr_set_attr_env_method_and_wrappers(recommender):
     env = TurbulentOversightSB3VecEnv(3, SMALL, recommender=recommender)
     assert env.get_attr("params") == [SMALL] * 3 and env.get_attr("num_envs", [1]) == [3]

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from oversight_rl.common.checks import short_repr
 from oversight_rl.physics.regimes import AI, HUMAN
 
 COLUMNS = ("stream", "record", "time", "type", "mark", "regime", "effort")
@@ -106,7 +107,7 @@ def read_log(path: str | Path) -> IncidentLog:
         TypeError: if ``path`` is not a file name.
     """
     if not isinstance(path, (str, os.PathLike)):
-        raise TypeError(f"path={_short(path)} ({type(path).__name__}) is not a file name; "
+        raise TypeError(f"path={short_repr(path)} ({type(path).__name__}) is not a file name; "
                         "allowed: the file name of an incident log (str or Path)")
     path = Path(path)
     if path.is_dir():
@@ -121,11 +122,6 @@ def read_log(path: str | Path) -> IncidentLog:
                                  "or Latin-1)") from None
         except csv.Error as err:
             raise LogFormatError(f"{path} row {rows.line_num}: {err}") from None
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _read(path: Path, rows) -> IncidentLog:
@@ -268,7 +264,7 @@ class _Reader:
 def write_log(path: str | Path, log: IncidentLog) -> Path:
     """Write ``log`` in the format :func:`read_log` reads (floats exactly, by ``repr``)."""
     if not isinstance(log, IncidentLog):
-        raise TypeError(f"log={_short(log)} ({type(log).__name__}) is not an IncidentLog; "
+        raise TypeError(f"log={short_repr(log)} ({type(log).__name__}) is not an IncidentLog; "
                         "allowed: the log read_log or simulate_log returns")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -122,12 +122,25 @@ def check_seed(name: str, value) -> int:
         ...
         ValueError: eval.seed=4294967296 is out of range; allowed: integers in [0, 4294967295] ...
     """
-    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
-        value = int(value)
     try:
-        check_range(name, value, 0, SEED_MAX, integer=True)
+        return check_integer(name, value, 0, SEED_MAX)
     except ValueError as err:
         raise ValueError(f"{err} (the noise streams hash 32-bit seeds)") from None
+
+
+def check_integer(name: str, value, low=None, high=None) -> int:
+    """``value`` as an ``int`` (any integral number, NumPy's too, not a bool), or
+    ``ValueError`` naming the range (:func:`check_range`).
+
+    Examples:
+        >>> check_integer("num_envs", 4.0, 1)
+        Traceback (most recent call last):
+        ...
+        ValueError: num_envs=4.0 is out of range; allowed: integers in [1, inf)
+    """
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        value = int(value)
+    check_range(name, value, low, high, integer=True)
     return value
 
 
@@ -145,3 +158,9 @@ def check_writable(name: str, path: str | os.PathLike | None) -> None:
         raise ValueError(f"{name} {path}: the folder {folder} does not exist")
     if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
         raise ValueError(f"{name} {path} cannot be written (no permission)")
+
+
+def short_repr(value, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters for a message (``...`` where cut)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."

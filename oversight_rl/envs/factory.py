@@ -160,7 +160,7 @@ def make_env(
 ) -> TransformedEnv:
     """The simulator with the filter bank (zero when ``filters`` is False) and the policy
     observation."""
-    _check_spec(spec, "make_env")
+    check_spec(spec, "make_env")
     if spec.network.agents > 1:
         raise ValueError(
             f"make_env builds the single-agent env; env.agents={spec.network.agents} is a "
@@ -204,7 +204,7 @@ def make_network_env(
         >>> env.reset()["agents", "observation"].shape
         torch.Size([8, 3, 46])
     """
-    _check_spec(spec, "make_network_env")
+    check_spec(spec, "make_network_env")
     base = NetworkOversightEnv(
         spec.params,
         spec.network,
@@ -229,9 +229,10 @@ def make_network_env(
     return TransformedEnv(base, Compose(bank, PolicyObservation(group=GROUP)))
 
 
-def _check_spec(spec, name: str) -> None:
+def check_spec(spec, name: str) -> None:
+    """Refuse (``TypeError`` naming the argument) a ``spec`` of ``name`` that is not an
+    :class:`EnvSpec`."""
     if not isinstance(spec, EnvSpec):
-        raise TypeError(
-            f"{name} takes an EnvSpec, got {type(spec).__name__}; e.g. "
-            f"{name}(EnvSpec(ModelParams(...)), batch_size, initial_regime)"
-        )
+        wrap = " (wrap it: EnvSpec(params))" if isinstance(spec, ModelParams) else ""
+        raise TypeError(f"{name}: spec= is a {type(spec).__name__}{wrap}; allowed: an EnvSpec, "
+                        f"e.g. {name}(EnvSpec(ModelParams(...)), ...)")

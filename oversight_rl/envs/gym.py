@@ -32,7 +32,7 @@ from gymnasium.vector.utils import batch_space
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from oversight_rl.common.checks import check_seed
+from oversight_rl.common.checks import check_integer, check_seed
 from oversight_rl.envs.factory import EnvSpec, make_env, torch_dtype
 from oversight_rl.physics.params import REWARD_COMPONENTS, ModelParams, as_params
 from oversight_rl.physics.recommender import NominalRecommender
@@ -306,9 +306,7 @@ class TurbulentOversightVectorEnv(VectorEnv):
         device: str = "cpu",
         microstep: str = "eager",
     ) -> None:
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.num_envs = int(num_envs)
+        self.num_envs = check_integer("num_envs", num_envs, 1)
         self.params = as_params(params)  # a ModelParams, or a dict of its fields
         self._env = _make_env(
             self.params, self.num_envs, initial_regime, filters, dtype, recommender,

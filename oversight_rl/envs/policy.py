@@ -20,6 +20,7 @@ from typing import Any
 
 from tensordict import TensorDictBase
 
+from oversight_rl.common.checks import short_repr
 from oversight_rl.physics.regimes import STARTS
 
 
@@ -86,6 +87,6 @@ def as_policy(policy: Any, what: str = "policy") -> Policy:
                         f"instance (e.g. {policy.__name__}(...)) or another callable that "
                         'writes "action"')
     if not callable(policy):
-        raise TypeError(f"{what} is a {type(policy).__name__}, not a policy; allowed: a callable "
-                        'that reads a tensordict and writes "action"')
+        raise TypeError(f"{what}={short_repr(policy)} is a {type(policy).__name__}, not a "
+                        'policy; allowed: a callable that reads a tensordict and writes "action"')
     return _CallablePolicy(policy)

@@ -11,11 +11,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
+from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 from tqdm.auto import tqdm
 
-from oversight_rl.common.checks import check_range, check_seed
-from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.common.checks import check_range, check_seed, short_repr
+from oversight_rl.envs.factory import EnvSpec, check_spec, make_env
 from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.resources import check_memory
 from oversight_rl.evaluation.stats import BurstTracker, paired_difference, summarise
@@ -80,6 +81,7 @@ class Evaluator:
         filters: bool = True,
         progress: bool = True,
     ) -> None:
+        check_spec(spec, "Evaluator")
         check_starts("starts", starts)
         check_range("paths", paths, 2, integer=True)
         seed = check_seed("seed", seed)
@@ -145,7 +147,11 @@ class Evaluator:
         with torch.no_grad():
             for k in tqdm(range(decisions), desc=label, unit="decision", disable=not self.progress,
                           leave=False):
-                td = env.step(policy(td))
+                out = policy(td)
+                if not isinstance(out, TensorDictBase):
+                    raise TypeError(f"policy={policy!r} returned a {type(out).__name__}; allowed: "
+                                    'the tensordict it was given, with "action" set')
+                td = env.step(out)
                 nxt = td.get("next")
                 info = nxt.get("info")
                 components += info.get("reward_components").double()
@@ -179,6 +185,9 @@ class Evaluator:
 
     def summarise(self, records: dict[str, dict]) -> dict[str, dict]:
         """The spec's summary statistics for each start (invalid paths excluded and counted)."""
+        if not (isinstance(records, dict) and all(isinstance(r, dict) for r in records.values())):
+            raise TypeError(f"records={short_repr(records)} is a {type(records).__name__}; "
+                            "allowed: the {start: records} dict that run returns")
         return {s: summarise(r, self.params.horizon) for s, r in records.items()}
 
 
