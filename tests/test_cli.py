@@ -232,3 +232,29 @@ def test_bench_sim_compares_the_eager_and_compiled_microsteps(tmp_path):
     assert "advance_split" not in result["where"]["compiled"]
     assert all(row["path_microsteps_per_s_best"] > 0 for row in result["results"])
     assert all(result["where"][m]["torchrl_floor_ms"] > 0 for m in ("eager", "compiled"))
+
+
+LOGS_THEN_WRITES = """
+import logging, sys
+from pathlib import Path
+from oversight_rl.runs.cli import entry_point
+
+@entry_point
+def main():
+    for i in range(20000):  # far more than a pipe holds: the reader leaves while they come
+        logging.getLogger("x").info("line %d", i)
+    Path(sys.argv[1]).write_text("finished")
+
+main()
+"""
+
+
+def test_log_lines_to_a_closed_pipe_end_in_exit_141_and_the_command_finishes(tmp_path):
+    done = tmp_path / "done"
+    with subprocess.Popen([sys.executable, "-c", LOGS_THEN_WRITES, str(done)], env=ENV,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE) as proc:
+        assert proc.stdout.readline() == b"line 0\n"
+        proc.stdout.close()  # `| head -1`
+        stderr = proc.stderr.read().decode()
+    assert proc.returncode == 141 and stderr == "", stderr[-2000:]
+    assert done.read_text() == "finished"

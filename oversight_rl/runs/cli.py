@@ -155,15 +155,36 @@ def print_error(message: str) -> None:
 @contextlib.contextmanager
 def reader_may_close() -> Iterator[None]:
     """A reader that closed stdout's pipe (``--help | head -1``) ends the command with exit 141
-    and no ``BrokenPipeError`` lines (Python prints them when it flushes stdout at exit)."""
+    and no ``BrokenPipeError`` lines (Python prints them when it flushes stdout at exit, logging
+    a "Logging error" for each log line after the reader left). A log line that meets the closed
+    pipe sends the rest of the output nowhere; the command still finishes its files."""
+    closed = []
+    original = logging.Handler.handleError
+
+    def handle_error(handler: logging.Handler, record: logging.LogRecord) -> None:
+        if isinstance(sys.exc_info()[1], BrokenPipeError):
+            closed.append(record)
+            _stdout_to_devnull()
+        else:
+            original(handler, record)
+
+    logging.Handler.handleError = handle_error  # type: ignore[method-assign]
     try:
         try:
             yield
         finally:
+            logging.Handler.handleError = original  # type: ignore[method-assign]
             sys.stdout.flush()
     except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # the flush at exit
+        _stdout_to_devnull()
         raise SystemExit(EXIT_BROKEN_PIPE) from None
+    if closed:
+        raise SystemExit(EXIT_BROKEN_PIPE)
+
+
+def _stdout_to_devnull() -> None:
+    """What is still to be written to stdout (its buffer too, at exit) goes nowhere."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _override_key_error(err: BaseException) -> str | None:
