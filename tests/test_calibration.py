@@ -463,6 +463,15 @@ def test_an_unreliable_fit_writes_its_parameter_file_only_on_request(tmp_path):
     assert f"#   {fit.unreliable[0]}" in header
 
 
+def test_a_log_too_small_to_locate_a_maximum_says_so(tmp_path):
+    path = tmp_path / "log.csv"
+    path.write_text("\n".join(GOOD) + "\n")  # one stream, two incidents
+    fit = calibrate(read_log(path), PARAMS, CalibrationConfig(profile=[], max_iterations=50))
+    assert not fit.converged and fit.unreliable[0].startswith("the optimiser did not converge")
+    assert ("the observed information is not positive definite where it stopped: the log "
+            "holds too little to locate a maximum") in fit.unreliable[0]
+
+
 def test_the_command_refuses_a_bad_microstep_and_an_unconverged_fit(tmp_path):
     write_log(tmp_path / "log.csv", _model_log(40, seed=6))
     done = _run(["oversight_rl.calibrate", "data=log.csv", "calibration.microstep=0.03"],

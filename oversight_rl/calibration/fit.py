@@ -325,9 +325,11 @@ def _calibrate(incidents: IncidentLog, base: ModelParams, config: CalibrationCon
     converged = gain < NEWTON_GAIN
     unreliable = []
     if not converged:
-        unreliable.append(f"the optimiser did not converge ({result.message}; a Newton step "
-                          f"would still gain {gain:.3g} in log-likelihood): the estimates are "
-                          "not a maximum")
+        why = (f"a Newton step would still gain {gain:.3g} in log-likelihood"
+               if math.isfinite(gain) else "the observed information is not positive definite "
+               "where it stopped: the log holds too little to locate a maximum")
+        unreliable.append(f"the optimiser did not converge ({result.message}; {why}): the "
+                          "estimates are not a maximum")
     if unidentified:
         unreliable.append(
             f"the log does not identify {', '.join(unidentified)}: the likelihood does not "

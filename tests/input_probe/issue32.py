@@ -51,7 +51,8 @@ DERIVED = {"eval8": ["multi_eval", "cut_info", "list_info", "list_summary", "emp
                      "missing_keys", "number_summary", "bad_benchmarks", "list_benchmarks",
                      "dir_summary", "zero_summary", "binary_summary", "string_history",
                      "multi_list_info", "multi_list_summary"],
-           "calib": ["multi_calib"], "model_log.csv": ["one_type.csv"]}
+           "calib": ["multi_calib"],
+           "model_log.csv": ["one_type.csv", "model_crlf.csv", "model_bom.csv"]}
 NOTE_CAL = "calibration-internal (not fixed here)"
 
 
@@ -198,6 +199,9 @@ def derive_fixtures(t: Path) -> None:
     if model.is_file():  # one incident type only: the A rows dropped
         lines = model.read_text().splitlines(keepends=True)
         (fx / "one_type.csv").write_text("".join(ln for ln in lines if ",A," not in ln))
+        # the model's log as a spreadsheet exports it: CRLF line ends, a byte-order mark
+        (fx / "model_crlf.csv").write_bytes("".join(lines).replace("\n", "\r\n").encode())
+        (fx / "model_bom.csv").write_bytes(("\ufeff" + "".join(lines)).encode())
     if (fx / "calib").is_dir():
         shutil.copytree(fx / "calib", fx / "multi_calib" / "0_seed=0", dirs_exist_ok=True)
 
@@ -310,9 +314,9 @@ def build_cases(t: Path) -> list[Case]:
         runs / "ck32" / "table.md"), note="valid: a log of the model")
     cli("ck33", [K, f"data={fx / 'one_type.csv'}", rd("ck33")], ["A", "action", "identif"],
         note=f"one incident type only: unidentifiable; {NOTE_CAL}")
-    cli("ck34", [K, f"data={fx / 'crlf.csv'}", rd("ck34")], [], valid=True,
-        check=check_written(runs / "ck34" / "table.md"),
-        note=f"valid: CRLF line ends (a 2-stream log: the fit may warn; {NOTE_CAL})")
+    cli("ck34", [K, f"data={fx / 'model_crlf.csv'}", rd("ck34")], [], valid=True,
+        check=check_written(runs / "ck34" / "conf" / "env" / "calibrated.yaml"),
+        note="valid: CRLF line ends (the model's log)")
 
     # ------------------------------------------------------------ incident logs (35)
     refused = {
@@ -335,10 +339,9 @@ def build_cases(t: Path) -> list[Case]:
     for i, (name, names) in enumerate(refused.items(), start=1):
         cli(f"lg{i:02d}", [K, f"data={fx / name}", rd(f"lg{i:02d}")], names,
             note=name.removesuffix(".csv").replace("_", " "))
-    cli("lg35", [K, f"data={fx / 'bom.csv'}", rd("lg35")], [], valid=True,
-        check=check_written(runs / "lg35" / "table.md"),
-        note=f"valid: a UTF-8 byte-order mark (spreadsheet export); the 2-stream fit may warn "
-        f"({NOTE_CAL})")
+    cli("lg35", [K, f"data={fx / 'model_bom.csv'}", rd("lg35")], [], valid=True,
+        check=check_written(runs / "lg35" / "conf" / "env" / "calibrated.yaml"),
+        note="valid: a UTF-8 byte-order mark (spreadsheet export; the model's log)")
     RL = "from oversight_rl.calibration import read_log\n"
     for i, name in enumerate(("bom.csv", "crlf.csv", "quoted.csv", "trailing_blank.csv"), 36):
         lib(f"lg{i}", RL + f"log = read_log({str(fx / name)!r})\n"

@@ -1179,9 +1179,8 @@ def worker(args) -> None:
     out.mkdir(parents=True, exist_ok=True)
     if args.tmp:  # reuse a kept temp folder: its fixtures are not made again
         t = Path(args.tmp).resolve()
-        shutil.rmtree(t / "runs", ignore_errors=True)
-        shutil.rmtree(t / "work", ignore_errors=True)
-        shutil.rmtree(t / "copies", ignore_errors=True)
+        for scratch in ("runs", "runs32", "work", "copies"):  # the cases' own folders
+            shutil.rmtree(t / scratch, ignore_errors=True)
     else:
         t = Path(tempfile.mkdtemp(prefix="input_probe_"))
     (t / "logs").mkdir(exist_ok=True)
