@@ -26,6 +26,7 @@ from oversight_rl.runs.folder import claim
 
 log = logging.getLogger(__name__)
 
+
 @entry_point
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
