@@ -51,7 +51,8 @@ DERIVED = {"eval8": ["multi_eval", "cut_info", "list_info", "list_summary", "emp
                      "missing_keys", "number_summary", "bad_benchmarks", "list_benchmarks",
                      "dir_summary", "zero_summary", "binary_summary", "string_history",
                      "multi_list_info", "multi_list_summary"],
-           "calib": ["multi_calib"], "model_log.csv": ["one_type.csv"]}
+           "calib": ["multi_calib"],
+           "model_log.csv": ["one_type.csv", "model_crlf.csv", "model_bom.csv"]}
 NOTE_CAL = "calibration-internal (not fixed here)"
 
 
@@ -166,7 +167,8 @@ def derive_fixtures(t: Path) -> None:
     if ev.is_dir():
         def broken(name: str, file: str, text: str | bytes | None) -> None:
             dst = fx / name
-            shutil.copytree(ev, dst, dirs_exist_ok=True)
+            shutil.rmtree(dst, ignore_errors=True)  # a kept temp folder's copy (--tmp) too
+            shutil.copytree(ev, dst)
             target = dst / file
             if text is None:  # a folder in the file's place
                 target.unlink(missing_ok=True)
@@ -197,6 +199,9 @@ def derive_fixtures(t: Path) -> None:
     if model.is_file():  # one incident type only: the A rows dropped
         lines = model.read_text().splitlines(keepends=True)
         (fx / "one_type.csv").write_text("".join(ln for ln in lines if ",A," not in ln))
+        # the model's log as a spreadsheet exports it: CRLF line ends, a byte-order mark
+        (fx / "model_crlf.csv").write_bytes("".join(lines).replace("\n", "\r\n").encode())
+        (fx / "model_bom.csv").write_bytes(("\ufeff" + "".join(lines)).encode())
     if (fx / "calib").is_dir():
         shutil.copytree(fx / "calib", fx / "multi_calib" / "0_seed=0", dirs_exist_ok=True)
 
@@ -309,9 +314,9 @@ def build_cases(t: Path) -> list[Case]:
         runs / "ck32" / "table.md"), note="valid: a log of the model")
     cli("ck33", [K, f"data={fx / 'one_type.csv'}", rd("ck33")], ["A", "action", "identif"],
         note=f"one incident type only: unidentifiable; {NOTE_CAL}")
-    cli("ck34", [K, f"data={fx / 'crlf.csv'}", rd("ck34")], [], valid=True,
-        check=check_written(runs / "ck34" / "table.md"),
-        note=f"valid: CRLF line ends (a 2-stream log: the fit may warn; {NOTE_CAL})")
+    cli("ck34", [K, f"data={fx / 'model_crlf.csv'}", rd("ck34")], [], valid=True,
+        check=check_written(runs / "ck34" / "conf" / "env" / "calibrated.yaml"),
+        note="valid: CRLF line ends (the model's log)")
 
     # ------------------------------------------------------------ incident logs (35)
     refused = {
@@ -334,10 +339,9 @@ def build_cases(t: Path) -> list[Case]:
     for i, (name, names) in enumerate(refused.items(), start=1):
         cli(f"lg{i:02d}", [K, f"data={fx / name}", rd(f"lg{i:02d}")], names,
             note=name.removesuffix(".csv").replace("_", " "))
-    cli("lg35", [K, f"data={fx / 'bom.csv'}", rd("lg35")], [], valid=True,
-        check=check_written(runs / "lg35" / "table.md"),
-        note=f"valid: a UTF-8 byte-order mark (spreadsheet export); the 2-stream fit may warn "
-        f"({NOTE_CAL})")
+    cli("lg35", [K, f"data={fx / 'model_bom.csv'}", rd("lg35")], [], valid=True,
+        check=check_written(runs / "lg35" / "conf" / "env" / "calibrated.yaml"),
+        note="valid: a UTF-8 byte-order mark (spreadsheet export; the model's log)")
     RL = "from oversight_rl.calibration import read_log\n"
     for i, name in enumerate(("bom.csv", "crlf.csv", "quoted.csv", "trailing_blank.csv"), 36):
         lib(f"lg{i}", RL + f"log = read_log({str(fx / name)!r})\n"
@@ -496,8 +500,9 @@ def build_cases(t: Path) -> list[Case]:
                  "--out", str(runs / "sd02")], ["calibration", "multi_calib", "0_seed=0"],
         note="a multirun of calibrations")
     cli("sd03", [St, str(fx / "multi_eval"), "--expect", "found", "--no-figures",
-                 "--out", str(runs / "sd03")], ["multi_eval", "evaluat", "0_seed=0"],
-        note="a multirun of evaluations")
+                 "--out", str(runs / "sd03")], [], valid=True, check=check_text("| 0_seed=0 |"),
+        note="valid: a multirun of evaluations (the README's evaluate --multirun over the "
+        "multipliers: comparative statics of one policy)")
     cli("sd04", [St, str(fx / "multi_list_info"), "--expect", "found", "--no-figures",
                  "--out", str(runs / "sd04")], ["run_info.json"], note="run_info.json a list")
     cli("sd05", [St, str(fx / "multi_list_summary"), "--expect", "found", "--no-figures",
@@ -530,14 +535,14 @@ def build_cases(t: Path) -> list[Case]:
             ("CalibrationConfig(max_iterations=0)", ["max_iterations"], ""),
             ("CalibrationConfig(bootstrap=-1)", ["bootstrap"], ""),
             ("CalibrationConfig(profile='kernel_rho')", ["profile"], "a string for a list"),
-            ("from oversight_rl.calibration import write_log\n"
-             f"write_log({str(t / 'w.csv')!r}, 'not a log')", ["log="], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log(ModelParams(), Schedule(), streams=0, seed=0)", ["streams"], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log(ModelParams(), Schedule(), streams=2.5, seed=0)", ["streams"], ""),
-            ("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
-             "simulate_log('baseline', Schedule(), streams=4, seed=0)", ["params"], ""),
+            (("from oversight_rl.calibration import write_log\n"
+             f"write_log({str(t / 'w.csv')!r}, 'not a log')"), ["log="], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log(ModelParams(), Schedule(), streams=0, seed=0)"), ["streams"], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log(ModelParams(), Schedule(), streams=2.5, seed=0)"), ["streams"], ""),
+            (("from oversight_rl.calibration.simulate import Schedule, simulate_log\n"
+             "simulate_log('baseline', Schedule(), streams=4, seed=0)"), ["params"], ""),
             ], start=1):
         lib(f"ty{i:02d}", CAL + call, names, note=note)
     EVL = ("from oversight_rl.evaluation import Evaluator, PureAIPolicy\n"
@@ -569,9 +574,9 @@ def build_cases(t: Path) -> list[Case]:
              ["checkpoint", "path", "123"], ""),
             ("from oversight_rl.analysis.maps import MapConfig\nMapConfig(loads='8')",
              ["maps.loads"], ""),
-            ("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
+            (("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
              "from oversight_rl.evaluation import PureAIPolicy\nfrom oversight_rl.envs import EnvSpec\n"
-             "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))",
+             "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))"),
              ["instance"], "a policy class, not an instance"),
             ], start=20):
         lib(f"ty{i:02d}", call, names, note=note)
