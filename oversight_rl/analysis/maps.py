@@ -105,10 +105,12 @@ class MapConfig:
             raise ValueError(
                 f"maps.switch_horizon={self.switch_horizon:g} makes a likely switch need nu > "
                 f"ln 2 / {self.switch_horizon:g} = {self.threshold:.3g}, beyond nu_max = "
-                f"{params.switch_rate_max:g}; allowed: > {math.log(2.0) / params.switch_rate_max:.4g}")
+                f"{params.switch_rate_max:g}; allowed: > "
+                f"{math.log(2.0) / params.switch_rate_max:.4g}")
 
 
-def canonical_history(loads: int, window: float, dtype=torch.float64) -> tuple[torch.Tensor, torch.Tensor]:
+def canonical_history(loads: int, window: float, dtype=torch.float64
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
     """Ages and mask ``[loads + 1, 2, max(loads, 1)]`` of the canonical histories: for each
     ``k = 0..loads``, ``k`` incidents of each type at the ages ``(i + 1/2) window / k``.
 
@@ -168,7 +170,8 @@ def load_states(spec: EnvSpec, config: MapConfig, simulator: Simulator | None = 
     ages, mask = canonical_history(config.loads, config.window)
     rates = torch.as_tensor(p.filter_rates, dtype=torch.float64)
     zeros = torch.zeros(len(ages), 2, len(rates), dtype=torch.float64)
-    filters = filter_update(zeros, torch.zeros(len(ages), 1, dtype=torch.float64), ages, mask, rates)
+    no_time = torch.zeros(len(ages), 1, dtype=torch.float64)
+    filters = filter_update(zeros, no_time, ages, mask, rates)
     active = torch.as_tensor(sim.kernel.active, dtype=torch.long)
     effort = torch.full((len(ages),), p.ai_effort, dtype=sim.dtype)
     intensity = sim.intensity(filters[..., active].to(sim.dtype), effort).double()

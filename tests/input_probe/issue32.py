@@ -575,7 +575,8 @@ def build_cases(t: Path) -> list[Case]:
             ("from oversight_rl.analysis.maps import MapConfig\nMapConfig(loads='8')",
              ["maps.loads"], ""),
             (("from oversight_rl.analysis.maps import MapConfig, delegation_map\n"
-             "from oversight_rl.evaluation import PureAIPolicy\nfrom oversight_rl.envs import EnvSpec\n"
+             "from oversight_rl.evaluation import PureAIPolicy\n"
+             "from oversight_rl.envs import EnvSpec\n"
              "delegation_map(PureAIPolicy, EnvSpec(), MapConfig(loads=2, times=[1.0]))"),
              ["instance"], "a policy class, not an instance"),
             ], start=20):

@@ -16,8 +16,9 @@ fast subset with the tests and each full list behind the ``slow`` marker
 ``--root`` is the checkout whose code is probed (it goes first on PYTHONPATH; its ``conf`` must
 be reachable as ``oversight_rl/conf``); ``--out`` gets ``results.csv`` (one row per case) and
 ``counts.md``. Every case runs in a process of its own with a time limit (``--timeout``,
-120 s, for train 480 s, solve and bench train 300 s, maps 180 s, unless the case says otherwise) and a 10 GiB address-space limit (a huge allocation
-fails in that process instead of pushing the machine out of memory).
+120 s, for train 480 s, solve and bench train 300 s, maps 180 s, unless the case says
+otherwise) and a 10 GiB address-space limit (a huge allocation fails in that process instead of
+pushing the machine out of memory).
 
 How a case runs. The command-line cases are ``python -m oversight_rl.<command> <args>``; to
 spare the 2-core machine the ~7 CPU-seconds of imports per case, one worker process imports
@@ -80,9 +81,9 @@ import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 HERE = Path(__file__).resolve()
 CLASSES = ("clear", "unclear", "traceback", "silent", "lost_or_mixed", "ok", "hang")
@@ -577,7 +578,6 @@ def check_not_created(path: Path):
     def check(case, r, ctx):
         if path.exists():
             r["note_extra"] = f"{path.name} was created"
-        return None
     return check
 
 
@@ -600,7 +600,6 @@ def check_compare_rows(out: Path, rows: int):
 def check_bench_late(case, r, ctx):
     if "benchmark wall time" in r["text"] and r["rc"] != 0:
         r["note_extra"] = "the benchmark ran before the --json path was found unwritable"
-    return None
 
 
 def _run_folders(root: Path) -> list[Path]:
@@ -620,7 +619,7 @@ def check_pair_trainings(case, r, ctx):
         try:
             info = json.loads((f / "run_info.json").read_text())
             cfg = (f / ".hydra" / "config.yaml").read_text()
-            seed_cfg = re.search(r"^seed: (\d+)", cfg, re.M).group(1)
+            seed_cfg = re.search(r"^seed: (\d+)", cfg, re.MULTILINE).group(1)
             seed_info = str(info.get("seed"))
             if seed_info != seed_cfg:
                 mixed = True
@@ -742,10 +741,13 @@ def derive_fixtures(t: Path) -> None:
 def fixture_cases(t: Path) -> list[Case]:
     fx = t / "fx"
     return [
-        Case("fx_eval8", "cli", [], argv=["evaluate", "policy=pure_ai", f"hydra.run.dir={fx / 'eval8'}"]),
-        Case("fx_const8", "cli", [], argv=["evaluate", "policy=constant", f"hydra.run.dir={fx / 'const8'}"]),
-        Case("fx_eval16", "cli", [], argv=["evaluate", "policy=pure_ai", f"hydra.run.dir={fx / 'eval16'}",
-                                           "eval.paths=16"]),  # the suffix goes first
+        Case("fx_eval8", "cli", [],
+             argv=["evaluate", "policy=pure_ai", f"hydra.run.dir={fx / 'eval8'}"]),
+        Case("fx_const8", "cli", [],
+             argv=["evaluate", "policy=constant", f"hydra.run.dir={fx / 'const8'}"]),
+        Case("fx_eval16", "cli", [],
+             argv=["evaluate", "policy=pure_ai", f"hydra.run.dir={fx / 'eval16'}",
+                   "eval.paths=16"]),  # the suffix goes first
         Case("fx_train", "cli", [], argv=["train", f"hydra.run.dir={fx / 'train'}"], timeout=900),
     ]
 
@@ -782,7 +784,7 @@ class Runner:
                 try:
                     sys.stdout.flush()
                     sys.stderr.flush()
-                except BaseException:  # noqa: BLE001
+                except BaseException:  # noqa: BLE001, S110 - the case's own outcome is already recorded
                     pass
                 os._exit(code if isinstance(code, int) else 1)
         return pid
@@ -855,13 +857,13 @@ class Runner:
                 import logging
                 atexit._run_exitfuncs()
                 logging.shutdown()
-            except BaseException:  # noqa: BLE001
+            except BaseException:  # noqa: BLE001, S110 - the case's own outcome is already recorded
                 pass
             return code
         return target
 
     def _spawn_subprocess(self, argv, out_file: Path, cwd: Path):
-        f = open(out_file, "wb")
+        f = open(out_file, "wb")  # noqa: SIM115 - the forked case writes it until exit
         boot = self.t / "boot"
         if not (boot / "probe_boot.py").exists():
             boot.mkdir(exist_ok=True)
@@ -871,7 +873,7 @@ class Runner:
                                  f"oversight_rl.{argv[0]}", *argv[1:]],
                                 stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                 cwd=cwd, start_new_session=True,
-                                preexec_fn=_limit_memory)
+                                preexec_fn=_limit_memory)  # noqa: PLW1509 - no threads yet
 
     def run_cli(self, case: Case) -> dict:
         cwd = self.t / "work" / (case.cwd or "")
@@ -879,7 +881,8 @@ class Runner:
         argvs = [self._with_suffix(case, case.argv)]
         if case.pair:
             argvs.append(self._with_suffix(case, case.pair))
-        outs = [self.t / "logs" / f"{case.id}{'' if i == 0 else '_b'}.txt" for i in range(len(argvs))]
+        outs = [self.t / "logs" / f"{case.id}{'' if i == 0 else '_b'}.txt"
+                for i in range(len(argvs))]
         timeout = case.timeout or self.timeout
         started = time.monotonic()
         signalled = {"done": False}
@@ -918,7 +921,7 @@ class Runner:
         with open(out, "wb") as f:
             proc = subprocess.Popen(["sh", "-c", case.shell], stdout=f, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, cwd=os.environ["PYTHONPATH"],
-                                    start_new_session=True, preexec_fn=_limit_memory)
+                                    start_new_session=True, preexec_fn=_limit_memory)  # noqa: PLW1509 - no threads
             first: dict[str, float] = {}
 
             def poll():
@@ -972,7 +975,7 @@ class Runner:
                   "expect": expect, "dataclasses": dataclasses}
             result = {"exc_type": None, "exc_mro": [], "exc_msg": "", "wrong": wrong}
             try:
-                exec(compile(case.code, f"<{case.id}>", "exec"), ns)
+                exec(compile(case.code, f"<{case.id}>", "exec"), ns)  # noqa: S102 - the case
             except BaseException as err:  # noqa: BLE001 - what a library user would meet
                 result.update(exc_type=type(err).__name__,
                               exc_mro=[c.__name__ for c in type(err).__mro__],
@@ -1099,7 +1102,9 @@ def message_lib(r: dict) -> str:
         return f"{r['exc_type']}: {first}"
     if r.get("wrong"):
         return "no exception; " + "; ".join(r["wrong"])
-    return "no exception" if "exc_type" in r else (r.get("text", "").strip().splitlines() or [""])[-1]
+    if "exc_type" in r:
+        return "no exception"
+    return (r.get("text", "").strip().splitlines() or [""])[-1]
 
 
 # ---------------------------------------------------------------------------------- the worker
@@ -1110,9 +1115,9 @@ def isolate(root: Path) -> None:
     for finder in list(sys.meta_path):
         module = sys.modules.get(getattr(finder, "__module__", "") or "")
         mapping = getattr(module, "MAPPING", None)
-        if isinstance(mapping, dict) and "oversight_rl" in mapping:
-            if Path(mapping["oversight_rl"]).resolve() != root / "oversight_rl":
-                sys.meta_path.remove(finder)
+        if (isinstance(mapping, dict) and "oversight_rl" in mapping
+                and Path(mapping["oversight_rl"]).resolve() != root / "oversight_rl"):
+            sys.meta_path.remove(finder)
     if not (root / "oversight_rl" / "conf").exists() and "oversight_rl" not in {
             k for f in sys.meta_path
             for k in (getattr(sys.modules.get(getattr(f, "__module__", "") or ""), "MAPPING",
@@ -1143,7 +1148,7 @@ def preload() -> None:
                  "oversight_rl.common"):
         try:
             __import__(name)
-        except Exception:  # noqa: BLE001 - absent in this version
+        except Exception:  # noqa: BLE001, S110 - absent in this version
             pass
 
 
@@ -1196,7 +1201,7 @@ def worker(args) -> None:
                and not Path(mod.__file__).resolve().is_relative_to(root)]
     assert not foreign, f"modules from another checkout: {foreign}"
     commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
-                            text=True).stdout.strip()
+                            check=False, text=True).stdout.strip()
     print(f"probing {root} (commit {commit}); temp {t}", flush=True)
     runner = Runner(t, args.timeout, args.subprocess)
     sets = [case_set(name) for name in (CASE_SETS if args.cases == "all" else [args.cases])]
@@ -1241,8 +1246,8 @@ def worker(args) -> None:
             now = _sha(Path(f)) if Path(f).is_dir() else {}
             changed = [k for k, v in files.items() if now.get(k) != v]
             if changed:
-                verdict = ("lost_or_mixed", f"{len(changed)} file(s) of the existing run "
-                           f"changed or removed: {', '.join(changed[:4])}")
+                verdict = ("lost_or_mixed", (f"{len(changed)} file(s) of the existing run "
+                                             f"changed or removed: {', '.join(changed[:4])}"))
         if verdict is None and case.check is not None and not r["timeout"]:
             try:
                 verdict = case.check(case, r, t)

@@ -11,9 +11,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 import probe
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 # (case id, the class it must get): a few of each command line, script and library surface
