@@ -21,7 +21,7 @@ from collections.abc import Sequence
 import torch
 from tensordict import TensorDictBase
 
-from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
+from oversight_rl.dgm.hjb import BenchmarkHJB, Local, StatePoints
 from oversight_rl.envs.policy import Policy
 from oversight_rl.physics.regimes import AI, HUMAN
 
@@ -77,11 +77,16 @@ class GreedyHJBPolicy(Policy):
             zeta=zeta,
         ).to(self.dtype)
 
+    def human_local(self, points: StatePoints) -> Local:
+        """The Human value's :class:`~oversight_rl.dgm.hjb.Local` at ``points`` (detached):
+        ``value`` is ``V_0`` (for the oracle ``value_other`` is ``V_1``)."""
+        with torch.enable_grad():  # only the Human value needs derivatives and jumps
+            return self.hjb.local(self.values, points, self.quadrature, create_graph=False,
+                                  regimes=(HUMAN,))[HUMAN].detach()
+
     def controls(self, points: StatePoints, regime: torch.Tensor) -> torch.Tensor:
         """Committed ``(a, e, nu)`` ``[n, 3]`` at ``points`` in the current ``regime``."""
-        with torch.enable_grad():  # only the Human value needs derivatives and jumps
-            loc = self.hjb.local(self.values, points, self.quadrature, create_graph=False,
-                                 regimes=(HUMAN,))[HUMAN].detach()
+        loc = self.human_local(points)
         human = self.hjb.greedy_controls(HUMAN, loc)
         switch = human.switch
         if self.hjb.switching:  # in AI mode: from V_1 towards V_0

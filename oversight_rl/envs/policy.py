@@ -7,7 +7,12 @@ controls ``(a, e, nu)``). Besides the call, it declares, with these defaults:
 * ``filters``: whether it reads the Hawkes filter bank (True; False: the evaluator leaves the
   filter coordinates at zero);
 * ``starts``: the initial regimes it is meaningful for (both);
-* ``check_params(params)``: raise ``ValueError`` if its settings do not fit the model (no check).
+* ``envs``: the envs it acts on (``("single",)``: the single-agent env's ``"action"``;
+  ``"network"``: the network env's ``("agents", "action")``, whose starts ``ai_start`` and
+  ``human_start`` are every agent AI and the first ``m`` agents Human);
+* ``check_params(params)``: raise ``ValueError`` if its settings do not fit the model (no check);
+* ``check_network(network, params)``: the same for a network (its agents, supervisors,
+  multipliers) before a network run; a policy may fix there what depends on the network.
 
 The project's policies subclass :class:`Policy`; any other callable (a TorchRL module, a user's
 class) gets through :func:`as_policy` what it declares of these and the defaults for the rest.
@@ -29,9 +34,13 @@ class Policy(abc.ABC):
     name: str | None = None
     filters: bool = True
     starts: tuple[str, ...] = tuple(STARTS)
+    envs: tuple[str, ...] = ("single",)
 
     def check_params(self, params: Any) -> None:
         """Raise ``ValueError`` naming the setting that does not fit ``params``."""
+
+    def check_network(self, network: Any, params: Any) -> None:
+        """Raise ``ValueError`` naming the setting that does not fit the network."""
 
     @abc.abstractmethod
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -48,7 +57,7 @@ class _CallablePolicy(Policy):
 
     def __init__(self, function: Any) -> None:
         self.function = function
-        for key in ("name", "filters", "starts"):
+        for key in ("name", "filters", "starts", "envs"):
             if hasattr(function, key):
                 setattr(self, key, getattr(function, key))
 
@@ -56,6 +65,11 @@ class _CallablePolicy(Policy):
         check = getattr(self.function, "check_params", None)
         if check is not None:
             check(params)
+
+    def check_network(self, network: Any, params: Any) -> None:
+        check = getattr(self.function, "check_network", None)
+        if check is not None:
+            check(network, params)
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         return self.function(tensordict)

@@ -1,0 +1,181 @@
+"""The index policy of a network of agents, and the static assignment under the oracle's Human
+controls (docs/model.md section 11.7).
+
+Every agent's priority is the solved single-agent oracle's advantage of supervision at its own
+state, ``V_Human(s^i) - V_AI(s^i)`` (an oracle solved at the human cost ``k0 + lambda`` gives
+the index at the price ``lambda``), less a ``threshold``. At each decision epoch
+(:func:`allocate`): the AI agents of highest positive priority, as many as supervisors are
+free, request a take-over, the other AI agents stay; a Human agent hands back once its priority
+falls below minus the switching fee. The requested intensities are the oracle's own,
+``clip((gain - chi) / kappa, 0, nu_max)`` with the gain of the switch, so one agent under one
+supervisor is the oracle's policy; the Human controls ``(a, e)`` are the oracle's greedy ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import torch
+from tensordict import TensorDictBase
+
+from oversight_rl.common.checks import check_range
+from oversight_rl.dgm.checkpoint import load_policy
+from oversight_rl.dgm.greedy import GreedyHJBPolicy
+from oversight_rl.envs.network import GROUP
+from oversight_rl.envs.policy import Policy
+from oversight_rl.evaluation.baselines import StaticAssignmentPolicy
+from oversight_rl.physics.network import Network
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI, HUMAN
+
+
+def allocate(priority: torch.Tensor, regime: torch.Tensor, free: torch.Tensor, fee: float,
+             rate_cost: float, rate_max: float) -> torch.Tensor:
+    """Switching intensities ``[n, N]`` of the index rule.
+
+    Args:
+        priority: every agent's priority ``[n, N]``.
+        regime: every agent's regime ``[n, N]`` (0 Human, 1 AI).
+        free: free supervisors per path ``[n]``.
+        fee: the switching fee ``chi``; rate_cost: ``kappa``; rate_max: ``nu_max``.
+
+    Returns:
+        For the AI agents of positive priority ranked below ``free`` (highest first, the lower
+        index on ties) ``clip((priority - chi) / kappa, 0, nu_max)``; for the Human agents
+        ``clip((-priority - chi) / kappa, 0, nu_max)`` (positive once the priority is below
+        ``-chi``); 0 for the other AI agents.
+
+    Examples:
+        >>> allocate(torch.tensor([[1.0, 3.0, 2.0]]), torch.tensor([[1, 1, 1]]),
+        ...          torch.tensor([1]), 0.2, 0.3, 4.0).tolist()
+        [[0.0, 4.0, 0.0]]
+    """
+    ai = regime == AI
+    candidate = ai & (priority > 0)
+    score = torch.where(candidate, priority, -math.inf)
+    rank = score.argsort(dim=-1, descending=True, stable=True).argsort(dim=-1)
+    take = candidate & (rank < free.reshape(-1, 1))
+    take_rate = ((priority - fee) / rate_cost).clamp(0.0, rate_max)
+    back_rate = ((-priority - fee) / rate_cost).clamp(0.0, rate_max)
+    return torch.where(take, take_rate, torch.where(ai, torch.zeros_like(priority), back_rate))
+
+
+def oracle_prices(oracle: GreedyHJBPolicy, network: Network, params: ModelParams) -> list[float]:
+    """The price ``lambda^i = (s_oracle - s_i) k0`` of each agent (``s``: ``human_cost_scale``).
+
+    Raises:
+        ValueError: unless every agent's parameters equal the oracle's but for the human cost,
+            and the oracle's human cost is at least the agent's (``lambda >= 0``).
+    """
+    mine = oracle.hjb.params
+    prices = []
+    for i, agent in enumerate(network.agent_params(params)):
+        same = dataclasses.replace(agent, human_cost_scale=mine.human_cost_scale)
+        if same != mine:
+            a, b = same.to_dict(), mine.to_dict()
+            differ = [f"{k}={a[k]} (oracle: {b[k]})" for k in a if a[k] != b[k]]
+            raise ValueError(f"policy.oracle was solved for other parameters than agent {i}'s: "
+                             f"{', '.join(differ)}; allowed: an oracle of the agents' parameters "
+                             "but for human_cost_scale (the price)")
+        price = (mine.human_cost_scale - agent.human_cost_scale) * agent.human_fixed_cost
+        if price < -1e-12:
+            raise ValueError(
+                f"policy.oracle has human_cost_scale={mine.human_cost_scale}, below agent {i}'s "
+                f"{agent.human_cost_scale}: a negative price; allowed: an oracle of human cost "
+                "at least the agent's (lambda >= 0)")
+        prices.append(max(price, 0.0))
+    return prices
+
+
+class OracleHumanControls:
+    """The oracle's greedy Human ``(a, e)`` ``[rows, 2]`` at the agents' rows of a network."""
+
+    def __init__(self, oracle: GreedyHJBPolicy) -> None:
+        self.oracle = oracle
+
+    def check_network(self, network: Network, params: ModelParams) -> None:
+        oracle_prices(self.oracle, network, params)
+
+    def __call__(self, agents: TensorDictBase) -> torch.Tensor:
+        human = self.oracle.hjb.greedy_controls(
+            HUMAN, self.oracle.human_local(self.oracle.points(agents)))
+        return torch.stack([human.action, human.effort], -1)
+
+
+class IndexPolicy(Policy):
+    """The index policy (module docstring) of a solved single-agent oracle.
+
+    Args:
+        oracle: the oracle's greedy policy (its value networks ``V_0``, ``V_1``).
+        threshold: subtracted from every priority (``>= 0``; docs/model.md section 11.7 says
+            what it approximates).
+        name: label in tables (default ``Index(lambda=..., threshold=...)``).
+    """
+
+    envs = ("network",)
+
+    def __init__(self, oracle: GreedyHJBPolicy, threshold: float = 0.0,
+                 name: str | None = None) -> None:
+        if not oracle.hjb.switching:
+            raise ValueError("policy.oracle holds the pure_human benchmark; allowed: a solve "
+                             "folder of benchmark=oracle")
+        check_range("policy.threshold", threshold, 0.0)
+        self.oracle, self.threshold, self.name = oracle, float(threshold), name
+        self.prices: list[float] | None = None
+
+    def check_network(self, network: Network, params: ModelParams) -> None:
+        """Refuse an oracle of other parameters; record each agent's price."""
+        self.prices = oracle_prices(self.oracle, network, params)
+
+    def priority(self, agents: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every agent's priority ``[n, N]`` and the oracle's Human ``(a, e)`` ``[n, N, 2]``."""
+        shape = agents.batch_size
+        loc = self.oracle.human_local(self.oracle.points(agents.reshape(-1)))
+        human = self.oracle.hjb.greedy_controls(HUMAN, loc)
+        priority = (loc.value - loc.value_other).reshape(shape) - self.threshold
+        return priority, torch.stack([human.action, human.effort], -1).reshape(*shape, 2)
+
+    def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
+        agents = tensordict.get(GROUP)
+        priority, human = self.priority(agents)
+        p = self.oracle.hjb.params
+        nu = allocate(priority, agents.get("regime").squeeze(-1),
+                      tensordict.get("free_supervisors").squeeze(-1).round().long(),
+                      p.switch_fee_scaled, p.switch_rate_cost, p.switch_rate_max)
+        action = torch.cat([human, nu[..., None]], -1)
+        return tensordict.set((GROUP, "action"), action.to(agents.get("quality").dtype))
+
+    def __repr__(self) -> str:
+        if self.name:
+            return self.name
+        prices = sorted(set(self.prices or ()))
+        price = f"lambda={prices[0]:g}, " if len(prices) == 1 else ""
+        return f"Index({price}threshold={self.threshold:g})"
+
+
+def _oracle(oracle: str | Path | None, quadrature: int) -> GreedyHJBPolicy:
+    if oracle is None:
+        raise ValueError("policy.oracle is not set; allowed: a solve folder of benchmark=oracle "
+                         "(e.g. policy.oracle=outputs/reports/oracle)")
+    if not Path(oracle, "network.pt").is_file():
+        raise ValueError(f"policy.oracle={oracle} holds no solved network (network.pt); "
+                         "allowed: a solve folder of benchmark=oracle")
+    return load_policy(oracle, quadrature)
+
+
+def index(oracle: str | Path | None = None, threshold: float = 0.0,
+          quadrature: int = 3) -> IndexPolicy:
+    """The index policy of the oracle in the solve folder ``oracle`` (``policy=index``)."""
+    return IndexPolicy(_oracle(oracle, quadrature), threshold)
+
+
+def static(oracle: str | Path | None = None, action: float = 0.5, effort: float = 0.5,
+           quadrature: int = 3) -> StaticAssignmentPolicy:
+    """The static assignment (``policy=static``): Human controls ``(action, effort)``, or the
+    oracle's greedy ones when ``oracle`` is a solve folder."""
+    if oracle is None:
+        return StaticAssignmentPolicy(action, effort)
+    return StaticAssignmentPolicy(human_controls=OracleHumanControls(_oracle(oracle, quadrature)),
+                                  name="Static(oracle controls)")

@@ -1,0 +1,159 @@
+"""The network benchmarks (docs/model.md section 11.7): pure AI, the static assignment and the
+index policy, pinned by their definitions; the network evaluation (section 11.8)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from oversight_rl.dgm.checkpoint import load_oracle
+from oversight_rl.dgm.index import IndexPolicy, allocate, index, oracle_prices, static
+from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
+from oversight_rl.envs.network import GROUP
+from oversight_rl.evaluation.baselines import (
+    PureAIPolicy,
+    StaticAssignmentPolicy,
+    riskiest_agents,
+)
+from oversight_rl.physics.network import Network
+from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI, HUMAN
+
+ROOT = Path(__file__).resolve().parents[1]
+ORACLE = ROOT / "outputs/reports/oracle"
+ORACLE_125 = ROOT / "outputs/reports/maps/oracles/human_cost_1.25"
+
+
+@pytest.fixture(scope="module")
+def oracle():
+    return load_oracle(str(ORACLE), ModelParams())
+
+
+def _network_td(recommender, network, n=6, start="all_ai", steps=3, seed=0):
+    """An observation of the network env after ``steps`` random intervals."""
+    env = make_network_env(EnvSpec(recommender=recommender, network=network), n, start,
+                           seed=seed)
+    td = env.reset()
+    g = torch.Generator().manual_seed(seed)
+    for _ in range(steps):
+        td[GROUP, "action"] = torch.rand(n, network.agents, 3, generator=g) * torch.tensor(
+            [1.0, 1.0, 0.0])
+        td = env.step_mdp(env.step(td))
+    return td
+
+
+def test_riskiest_agents_by_excitation_then_index():
+    net = Network(agents=5, supervisors=2, excitation_scale=[1.0, 1.2, 1.5, 1.2, 0.5])
+    assert riskiest_agents(net) == [1, 2]
+    assert riskiest_agents(Network(agents=4, supervisors=3)) == [0, 1, 2]
+
+
+def test_pure_ai_network_commits_zero_controls(recommender):
+    td = PureAIPolicy()(_network_td(recommender, Network(agents=3), steps=0))
+    assert torch.equal(td[GROUP, "action"], torch.zeros(6, 3, 3))
+
+
+def test_static_assignment_supervises_exactly_the_riskiest(recommender):
+    """The Human regime on the riskiest agents, the AI elsewhere: an agent outside its regime
+    switches at nu_max, one inside at nu = 0; the Human controls are the constants."""
+    net = Network(agents=4, supervisors=1, excitation_scale=[1.0, 1.0, 1.2, 1.0])
+    policy = StaticAssignmentPolicy(action=0.3, effort=0.7)
+    p = ModelParams()
+    policy.check_network(net, p)
+    assert policy.supervised == [2]
+    for start in ("all_ai", "supervised"):  # supervised: agent 0 Human, the wrong one
+        td = policy(_network_td(recommender, net, start=start, steps=0))
+        action = td[GROUP, "action"]
+        regime = td[GROUP, "regime"].squeeze(-1)
+        target = torch.tensor([AI, AI, HUMAN, AI]).expand_as(regime)
+        want = torch.where(regime != target, p.switch_rate_max, 0.0)
+        assert torch.equal(action[..., 2], want)
+        assert bool((want[:, 2] == p.switch_rate_max).all())  # agent 2 starts under the AI
+        assert torch.equal(action[..., :2], torch.tensor([0.3, 0.7]).expand(6, 4, 2))
+    with pytest.raises(RuntimeError, match="check_network"):
+        StaticAssignmentPolicy()(td)
+
+
+def test_allocate_takes_the_highest_positive_index_within_capacity():
+    """Hand-built states: the highest positive priorities take over while supervisors are
+    free (the lower index first on ties), at the oracle's intensity; a Human agent hands back
+    only below minus the fee."""
+    fee, kappa, top = 0.2, 0.3, 4.0
+    priority = torch.tensor([[0.5, 2.0, 1.0, -1.0],    # m free = 1: agent 1 only
+                             [0.5, 0.8, 0.8, 0.9],     # 2 free: agent 3, then 1 (tie -> 1)
+                             [-0.1, -0.5, 0.6, 0.6],   # agent 0 Human stays, 1 Human hands back
+                             [0.3, 0.4, 0.5, 0.6]])    # no supervisor free
+    regime = torch.tensor([[AI, AI, AI, AI], [AI, AI, AI, AI],
+                           [HUMAN, HUMAN, AI, AI], [HUMAN, AI, AI, AI]])
+    free = torch.tensor([1, 2, 0, 0])
+    nu = allocate(priority, regime, free, fee, kappa, top)
+
+    def rate(gain):
+        return min(max((gain - fee) / kappa, 0.0), top)
+
+    want = torch.tensor([[0.0, rate(2.0), 0.0, 0.0],
+                         [0.0, rate(0.8), 0.0, rate(0.9)],
+                         [rate(0.1), rate(0.5), 0.0, 0.0],
+                         [0.0, 0.0, 0.0, 0.0]])
+    assert torch.allclose(nu, want, atol=1e-7)
+    assert nu[2, 0] == 0.0 and nu[2, 1] > 0.0
+
+
+def test_allocate_never_requests_more_take_overs_than_free_supervisors():
+    g = torch.Generator().manual_seed(3)
+    for _ in range(50):
+        priority = torch.randn(64, 5, generator=g)
+        regime = torch.randint(0, 2, (64, 5), generator=g)
+        free = torch.randint(0, 3, (64,), generator=g)
+        nu = allocate(priority, regime, free, 0.0, 0.3, 4.0)
+        takes = ((regime == AI) & (nu > 0)).sum(-1)
+        assert bool((takes <= free).all())
+        best = torch.where(regime == AI, priority, -torch.inf).max(-1)
+        wanted = (free > 0) & (best.values > 0)  # the best AI agent is always among them
+        assert bool((nu[wanted, best.indices[wanted]] > 0).all())
+
+
+def test_index_policy_of_one_agent_is_the_oracle(recommender, oracle):
+    """N = 1, m = 1, threshold 0: the index rule is the oracle's switching rule, so the
+    committed controls equal the oracle's on the same observations, bit for bit."""
+    spec = EnvSpec(recommender=recommender)
+    single = make_env(spec, 8, "split", seed=4)
+    net = make_network_env(EnvSpec(recommender=recommender, network=Network(agents=1)), 8,
+                           "split", seed=4)
+    policy = IndexPolicy(oracle)
+    policy.check_network(Network(agents=1), ModelParams())
+    td_s, td_n = single.reset(), net.reset()
+    for _ in range(3):
+        td_s, td_n = oracle(td_s), policy(td_n)
+        assert torch.equal(td_n[GROUP, "action"][:, 0], td_s["action"])
+        td_s, td_n = single.step_mdp(single.step(td_s)), net.step_mdp(net.step(td_n))
+    assert bool((td_s["regime"] == HUMAN).any())
+
+
+def test_index_priority_is_the_oracle_advantage_less_the_threshold(recommender, oracle):
+    net = Network(agents=3)
+    td = _network_td(recommender, net, steps=2)
+    base, _ = IndexPolicy(oracle).priority(td[GROUP])
+    shifted, _ = IndexPolicy(oracle, threshold=0.5).priority(td[GROUP])
+    loc = oracle.human_local(oracle.points(td[GROUP].reshape(-1)))
+    assert torch.equal(base, (loc.value - loc.value_other).view(6, 3))
+    assert torch.allclose(shifted, base - 0.5)
+
+
+def test_oracle_prices_and_refusals(oracle):
+    high = load_oracle(str(ORACLE_125), ModelParams(human_cost_scale=1.25))
+    assert oracle_prices(high, Network(agents=2), ModelParams()) == pytest.approx(
+        [0.8125, 0.8125])
+    assert oracle_prices(oracle, Network(agents=2), ModelParams()) == [0.0, 0.0]
+    with pytest.raises(ValueError, match=r"agent 1's: excitation_scale=1.5 \(oracle: 1.0\)"):
+        oracle_prices(oracle, Network(agents=2, excitation_scale=[1, 1.5]), ModelParams())
+    with pytest.raises(ValueError, match="negative price"):
+        oracle_prices(oracle, Network(agents=2, human_cost_scale=[1, 1.25]), ModelParams())
+    with pytest.raises(ValueError, match=r"^policy\.oracle is not set"):
+        index()
+    with pytest.raises(ValueError, match=r"^policy\.oracle=.* holds no solved network"):
+        static(oracle=str(ROOT))
+    with pytest.raises(ValueError, match=r"^policy\.threshold=-1"):
+        IndexPolicy(oracle, threshold=-1.0)
