@@ -3,24 +3,33 @@ index policy, pinned by their definitions; the network evaluation (section 11.8)
 
 from __future__ import annotations
 
+import json
+import re
 from pathlib import Path
 
 import pytest
 import torch
+from hydra import compose, initialize_config_module
+from hydra.errors import InstantiationException
 
+from oversight_rl.app.store import register_configs
 from oversight_rl.dgm.checkpoint import load_oracle
 from oversight_rl.dgm.index import IndexPolicy, allocate, index, oracle_prices, static
 from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
 from oversight_rl.envs.network import GROUP
+from oversight_rl.evaluate import evaluate
 from oversight_rl.evaluation.baselines import (
     PureAIPolicy,
     StaticAssignmentPolicy,
     riskiest_agents,
 )
+from oversight_rl.evaluation.evaluator import Evaluator, NetworkEvaluator
 from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
+from oversight_rl.runs.cli import one_line
 
+register_configs()
 ROOT = Path(__file__).resolve().parents[1]
 ORACLE = ROOT / "outputs/reports/oracle"
 ORACLE_125 = ROOT / "outputs/reports/maps/oracles/human_cost_1.25"
@@ -157,3 +166,81 @@ def test_oracle_prices_and_refusals(oracle):
         static(oracle=str(ROOT))
     with pytest.raises(ValueError, match=r"^policy\.threshold=-1"):
         IndexPolicy(oracle, threshold=-1.0)
+
+
+def test_network_statistics_are_sums_of_the_agents_path_by_path(recommender):
+    """A coupled network under the static assignment: each agent's objective is its summed
+    reward, the network's total is the sum over agents path by path, and the network's
+    utilisation and refusals are the agents' summed."""
+    net = Network(agents=3, supervisors=1, coupling=0.2, excitation_scale=[1, 1.2, 1])
+    spec = EnvSpec(recommender=recommender, network=net)
+    evaluator = NetworkEvaluator(spec, paths=24, seed=7, progress=False)
+    policy = StaticAssignmentPolicy()
+    records = evaluator.run(policy)
+    summary = evaluator.summarise(records)
+    for start, r in records.items():
+        assert r["objective"].shape == (24, 3)
+        # the rewards are float32 sums of the components: equal to float32 rounding
+        assert torch.allclose(r["objective"], r["reward"], rtol=1e-6, atol=0)
+        s = summary[start]
+        total = r["objective"].sum(-1)
+        assert s["network"]["objective"]["mean"] == pytest.approx(total.mean().item(), abs=1e-9)
+        per_agent = [s["agents"][f"agent_{i}"] for i in range(3)]
+        assert s["network"]["objective"]["mean"] == pytest.approx(
+            sum(a["objective"]["mean"] for a in per_agent), abs=1e-9)
+        assert s["network"]["per_agent_objective"]["mean"] == pytest.approx(
+            total.mean().item() / 3, abs=1e-9)
+        assert s["network"]["supervisor_utilisation_pct"]["mean"] == pytest.approx(
+            sum(a["human_time_pct"]["mean"] for a in per_agent), abs=1e-9)  # m = 1
+        assert s["network"]["refused"]["mean"] == pytest.approx(
+            sum(a["refused"]["mean"] for a in per_agent), abs=1e-12)
+        assert per_agent[1]["human_time_pct"]["mean"] > 50.0  # agent 1 is the supervised one
+        assert per_agent[0]["human_time_pct"]["mean"] < 50.0
+    assert summary["human_start"]["network"]["refused"]["mean"] > 0.0  # 0 hands back late
+
+
+def test_pure_ai_of_one_agent_network_is_the_single_agent_evaluation(recommender):
+    spec = EnvSpec(recommender=recommender, network=Network(agents=1))
+    network = NetworkEvaluator(spec, paths=16, seed=3, progress=False)
+    single = Evaluator(spec, paths=16, seed=3, progress=False)
+    got = network.run(PureAIPolicy())["ai_start"]
+    want = single.run(PureAIPolicy())["ai_start"]
+    for key, value in want.items():
+        assert torch.equal(got[key][:, 0], value), key
+    s_net = network.summarise({"ai_start": got})["ai_start"]
+    assert s_net["agents"]["agent_0"]["objective"] == single.summarise(
+        {"ai_start": want})["ai_start"]["objective"]
+
+
+def _compose(*overrides: str):
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        return compose(config_name="evaluate",
+                       overrides=["env=network", "eval.paths=8", "eval.progress=false",
+                                  *overrides])
+
+
+def test_evaluate_on_a_network_writes_its_summary(tmp_path):
+    summary = evaluate(_compose("env.agents=2", "policy=static"), tmp_path / "run")
+    data = json.loads((tmp_path / "run/summary.json").read_text())
+    assert data["status"]["valid"] and data["method"].startswith("StaticAssignment")
+    assert sorted(data["human_start"]["agents"]) == ["agent_0", "agent_1"]
+    assert data["human_start"]["network"]["objective"]["mean"] == pytest.approx(
+        summary["human_start"]["network"]["objective"]["mean"])
+    table = (tmp_path / "run/table.md").read_text()
+    assert "supervisor utilisation %" in table and "human_start / agent_1" in table
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["policy=index"], r"^policy\.oracle is not set; allowed: a solve folder"),
+    (["policy=constant"], (r"is a single-agent policy; allowed on a network of agents=4: a "
+                           r"network policy \(policy=pure_ai, static, index\)")),
+    (["policy=dgm", f"policy.run_dir={ORACLE}"], r"is a single-agent policy"),
+    (["policy=index", f"policy.oracle={ORACLE_125}", "env.params.excitation_scale=1.5"],
+     r"other parameters than agent 0's: excitation_scale=1.5 \(oracle: 1.0\)"),
+])
+def test_evaluate_refuses_bad_network_input(tmp_path, overrides, message):
+    """The message of the one `error:` line (the entry point's, tests/test_cli.py)."""
+    with pytest.raises((ValueError, InstantiationException)) as info:
+        evaluate(_compose(*overrides), tmp_path / "run")
+    assert re.search(message, one_line(info.value)), one_line(info.value)
+    assert not (tmp_path / "run/summary.json").exists()

@@ -15,11 +15,17 @@ from torchrl.envs import TransformedEnv
 from tqdm.auto import tqdm
 
 from oversight_rl.common.checks import check_range, check_seed
-from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
+from oversight_rl.envs.network import GROUP, network_regimes
 from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.resources import check_memory
-from oversight_rl.evaluation.stats import BurstTracker, paired_difference, summarise
-from oversight_rl.physics.regimes import STARTS
+from oversight_rl.evaluation.stats import (
+    BurstTracker,
+    paired_difference,
+    summarise,
+    summarise_network,
+)
+from oversight_rl.physics.regimes import AI, HUMAN, STARTS
 
 
 @dataclass
@@ -123,63 +129,154 @@ class Evaluator:
             ValueError: if it supports none of them, or its settings do not fit the model.
         """
         policy = as_policy(policy)
+        if "single" not in policy.envs:
+            raise ValueError(f"policy {policy!r} acts on a network of agents only; allowed here "
+                             "(one agent): a single-agent policy, or NetworkEvaluator")
         supported = [s for s in (starts or self.starts) if s in policy.starts]
         if not supported:
             raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
         policy.check_params(self.params)
         return supported
 
-    def _rollout(self, env: TransformedEnv, policy: Policy, label: str) -> dict[str, torch.Tensor]:
+    def _rollout(self, env: TransformedEnv, policy: Policy, label: str,
+                 group: str | None = None) -> dict[str, torch.Tensor]:
+        """Per-path records (``[n]``), or per path and agent (``[n, N]``) with the per-agent
+        entries under ``group`` (the network env's ``"agents"``; it adds ``"refused"``)."""
         p = self.params
-        n = env.batch_size[0]
+
+        def key(name: str):
+            return name if group is None else (group, name)
+
         env.set_seed(self.seed)
         td = env.reset()
+        shape = td.get(key("quality")).shape[:-1]  # [n] or [n, N]
         f64 = {"dtype": torch.float64, "device": self.device}
-        components = torch.zeros(n, 8, **f64)
-        reward = torch.zeros(n, **f64)
-        human_time = torch.zeros(n, **f64)
-        human_effort = torch.zeros(n, **f64)
-        switches = torch.zeros(n, **f64)
-        burst = BurstTracker(n, device=self.device)
+        components = torch.zeros(*shape, 8, **f64)
+        reward = torch.zeros(shape, **f64)
+        human_time = torch.zeros(shape, **f64)
+        human_effort = torch.zeros(shape, **f64)
+        switches = torch.zeros(shape, **f64)
+        refused = torch.zeros(shape, **f64)
+        burst = BurstTracker(shape.numel(), device=self.device)
         decisions = p.decisions_per_episode
         with torch.no_grad():
             for k in tqdm(range(decisions), desc=label, unit="decision", disable=not self.progress,
                           leave=False):
                 td = env.step(policy(td))
                 nxt = td.get("next")
-                info = nxt.get("info")
+                info = nxt.get(key("info"))
                 components += info.get("reward_components").double()
-                reward += nxt.get("reward").double().squeeze(-1)
+                reward += nxt.get(key("reward")).double().squeeze(-1)
                 human_time += info.get("human_time").double().squeeze(-1)
                 human_effort += info.get("human_effort").double().squeeze(-1)
                 switches += info.get("switches").double().squeeze(-1)
+                if group is not None:
+                    refused += info.get("refused").double().squeeze(-1)
                 epoch = (k + 1) * p.decision_interval
                 burst.update(
-                    (epoch - nxt.get("incident_ages").double()).flatten(1),
-                    nxt.get("incident_mask").flatten(1),
+                    (epoch - nxt.get(key("incident_ages")).double()).flatten(-2)
+                    .reshape(shape.numel(), -1),
+                    nxt.get(key("incident_mask")).flatten(-2).reshape(shape.numel(), -1),
                 )
                 td = env.step_mdp(td)
         if not bool(td.get("done").all()):
             raise RuntimeError("evaluation ended before the horizon on some paths")
         qv = info.get("qv").double().squeeze(-1)
-        return {
+        records = {
             "objective": components.sum(-1),
             "reward": reward,
-            "terminal_quality": td.get("quality").double().squeeze(-1),
+            "terminal_quality": td.get(key("quality")).double().squeeze(-1),
             "volatility": torch.sqrt(qv / p.horizon),
             "qv": qv,
             "human_time": human_time,
             "human_effort": human_effort,
             "switches": switches,
-            "incidents": td.get("incident_counts").double().sum(-1),
-            "burst": burst.burst,
+            "incidents": td.get(key("incident_counts")).double().sum(-1),
+            "burst": burst.burst.view(shape),
             "reward_components": components,
             "invalid": info.get("invalid").squeeze(-1),
         }
+        if group is not None:
+            records["refused"] = refused
+        return records
 
     def summarise(self, records: dict[str, dict]) -> dict[str, dict]:
         """The spec's summary statistics for each start (invalid paths excluded and counted)."""
         return {s: summarise(r, self.params.horizon) for s, r in records.items()}
+
+
+class NetworkEvaluator(Evaluator):
+    """Evaluates network policies (``envs`` holding ``"network"``) on common-noise paths of a
+    network of agents (``spec.network``; docs/model.md section 11.8).
+
+    The starts: ``ai_start`` (every agent AI) and ``human_start`` (the first ``m`` agents Human,
+    the others AI: the network env's ``supervised``). Agent ``i`` of path ``p`` draws from the
+    same streams under every policy and in both starts. Records are per path and agent
+    ``[n, N]``, with ``"refused"`` (take-overs refused for want of a supervisor); the summary
+    holds the network's statistics and every agent's (:func:`summarise_network`).
+
+    Examples:
+        >>> from oversight_rl.evaluation.baselines import PureAIPolicy
+        >>> from oversight_rl.physics.network import Network
+        >>> spec = EnvSpec(network=Network(agents=2))
+        >>> records = NetworkEvaluator(spec, paths=8, progress=False).run(PureAIPolicy())
+        >>> records["ai_start"]["objective"].shape
+        torch.Size([8, 2])
+    """
+
+    def __init__(self, spec: EnvSpec, *args, **kwargs) -> None:
+        super().__init__(spec, *args, **kwargs)
+        self.network = spec.network
+        check_memory(spec.params, self.paths * len(self.starts) * self.network.agents,
+                     "paths x agents", spec.dtype)
+
+    def run(self, policy: Policy, starts: Sequence[str] | None = None) -> dict[str, dict]:
+        """Per-path, per-agent records ``[n, N]`` of ``policy`` for each start it supports."""
+        policy = as_policy(policy)
+        starts = self.check_policy(policy, starts)
+        n, net = self.paths, self.network
+        supervised = torch.full((net.agents,), AI, dtype=torch.long)
+        supervised[: net.supervisors] = HUMAN
+        regimes = torch.cat([
+            (supervised if STARTS[s] == HUMAN else torch.full_like(supervised, AI)).expand(n, -1)
+            for s in starts
+        ])
+        env = make_network_env(
+            self.spec,
+            n * len(starts),
+            network_regimes(regimes, n * len(starts), net),
+            filters=self.filters,
+            path_ids=torch.arange(n).repeat(len(starts)),
+            seed=self.seed,
+        )
+        records = self._rollout(env, policy, f"evaluate {policy!r}", group=GROUP)
+        return {s: {k: v[i * n:(i + 1) * n] for k, v in records.items()}
+                for i, s in enumerate(starts)}
+
+    def check_policy(self, policy: Policy, starts: Sequence[str] | None = None) -> list[str]:
+        """As :meth:`Evaluator.check_policy` for a network policy, which is also told the
+        network (``check_network``).
+
+        Raises:
+            ValueError: for a policy that does not act on a network, supports none of the
+                starts, or whose settings do not fit the model or the network.
+        """
+        policy = as_policy(policy)
+        if "network" not in policy.envs:
+            raise ValueError(
+                f"policy {policy!r} is a single-agent policy; allowed on a network of "
+                f"agents={self.network.agents}: a network policy (policy=pure_ai, static, index)")
+        supported = [s for s in (starts or self.starts) if s in policy.starts]
+        if not supported:
+            raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
+        policy.check_params(self.params)
+        policy.check_network(self.network, self.params)
+        return supported
+
+    def summarise(self, records: dict[str, dict]) -> dict[str, dict]:
+        """The network's and every agent's statistics for each start."""
+        return {s: summarise_network(r, self.params.horizon, self.network.supervisors)
+                for s, r in records.items()}
 
 
 def paired_contrast(first: dict[str, dict], second: dict[str, dict], key: str = "objective"):

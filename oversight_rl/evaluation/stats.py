@@ -402,3 +402,83 @@ def format_table(summaries: dict[str, dict], markdown: bool = False, digits: int
         )
         for line in [header, *rows]
     )
+
+
+def summarise_network(records: dict[str, torch.Tensor], horizon: float, supervisors: int) -> dict:
+    """Statistics of a network of agents from its per-path, per-agent records ``[n, N]``.
+
+    A path with an invalid agent is invalid as a whole: excluded from every statistic and
+    counted. ``"network"``: the total objective ``sum_i J^i``, the per-agent mean
+    ``sum_i J^i / N``, the supervisors' utilisation ``100 sum_i T_H^i / (m T)``, the refused
+    take-overs, switches and incidents summed over the agents; ``"agents"``: each agent's
+    :func:`summarise` (its ``human_time_pct`` is its Human time) plus its ``"refused"``.
+
+    Args:
+        records: as for :func:`summarise`, each ``[n, N]`` (``reward_components``
+            ``[n, N, 8]``), plus ``refused`` and ``invalid``.
+        horizon: the horizon ``T``.
+        supervisors: ``m``.
+
+    Returns:
+        ``{"network": {...}, "agents": {"agent_0": {...}, ...}, "invalid_paths", "n_paths"}``.
+    """
+    objective = records["objective"]
+    if objective.ndim != 2:
+        raise ValueError(f"network records are [n, N], got {tuple(objective.shape)}")
+    n, agents = objective.shape
+    valid = ~records["invalid"].to(torch.bool).any(-1)
+    n_valid = int(valid.sum().item())
+    if n_valid == 0:
+        raise ValueError(f"all {n} paths are invalid; nothing to summarise")
+    if n_valid < n:
+        warnings.warn(f"{n - n_valid} of {n} paths have an invalid agent and are excluded from "
+                      "the statistics", RuntimeWarning, stacklevel=2)
+
+    def total(key: str) -> torch.Tensor:
+        return records[key][valid].sum(-1)
+
+    network = {
+        "objective": mean_interval(total("objective")),
+        "per_agent_objective": mean_interval(total("objective") / agents),
+        "supervisor_utilisation_pct": percent_interval(total("human_time"),
+                                                       supervisors * horizon),
+        "refused": mean_interval(total("refused")),
+        "switches": mean_interval(total("switches")),
+        "incidents": mean_interval(total("incidents")),
+    }
+    per_agent = {}
+    with warnings.catch_warnings():  # the invalid paths are announced once, above
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for i in range(agents):
+            agent = {k: v[:, i] for k, v in records.items() if k != "invalid"}
+            per_agent[f"agent_{i}"] = {**summarise(agent, horizon, valid_mask=valid),
+                                       "refused": mean_interval(records["refused"][valid, i])}
+    return {"network": network, "agents": per_agent, "invalid_paths": n - n_valid,
+            "n_paths": n_valid}
+
+
+NETWORK_COLUMNS = (
+    ("objective", "objective (total)"),
+    ("per_agent_objective", "objective per agent"),
+    ("supervisor_utilisation_pct", "supervisor utilisation %"),
+    ("refused", "refused take-overs"),
+    ("switches", "switches"),
+    ("incidents", "incidents"),
+)
+
+
+def format_network_table(summaries: dict[str, dict], digits: int = 3) -> str:
+    """Markdown tables of network summaries (:func:`summarise_network`, one row per label):
+    the network's statistics, then every agent's (:func:`format_table`, with its refused
+    take-overs)."""
+    header = ["", *(title for _, title in NETWORK_COLUMNS), "invalid"]
+    rows = [[label, *(format_cell(s["network"][k], digits) for k, _ in NETWORK_COLUMNS),
+             str(s["invalid_paths"])] for label, s in summaries.items()]
+    lines = [header, ["---"] * len(header), *rows]
+    network = "\n".join("| " + " | ".join(line) + " |" for line in lines)
+    agents = {f"{label} / {name}": {**stats, "invalid_paths": s["invalid_paths"]}
+              for label, s in summaries.items() for name, stats in s["agents"].items()}
+    refused = "\n".join(f"* {label}: {format_cell(stats['refused'], digits)}"
+                        for label, stats in agents.items())
+    return "\n\n".join([network, "Per agent:", format_table(agents, markdown=True, digits=digits),
+                        "Refused take-overs per agent:", refused])

@@ -25,7 +25,8 @@ def run_status(summary: dict[str, dict], max_invalid_fraction: float) -> dict:
     paths = sum(int(s["n_paths"]) + int(s["invalid_paths"]) for s in summary.values())
     fraction = invalid / paths
     non_finite = [f"{start}.{name}" for start, stats in summary.items()
-                  for name, value in _numbers(stats) if not name.startswith(UNDEFINED_ALLOWED)
+                  for name, value in _numbers(stats)
+                  if not UNDEFINED_ALLOWED.intersection(name.split("."))
                   and not math.isfinite(value)]
     return {
         "valid": fraction <= max_invalid_fraction and not non_finite,
@@ -37,7 +38,8 @@ def run_status(summary: dict[str, dict], max_invalid_fraction: float) -> dict:
     }
 
 
-UNDEFINED_ALLOWED = ("conditional_effort",)  # statistics that may be undefined (NaN)
+UNDEFINED_ALLOWED = {"conditional_effort"}  # statistics that may be undefined (NaN), also an
+# agent's in a network summary
 
 
 def _numbers(stats, prefix: str = ""):
