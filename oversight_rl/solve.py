@@ -43,36 +43,23 @@ from oversight_rl.dgm.checkpoint import (
     build_hjb,
     build_values,
     save_networks,
+    start_values,
 )
 from oversight_rl.dgm.collocation import CollocationSampler
 from oversight_rl.dgm.config import LABELS, BenchmarkConfig, SolveConfig
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
-from oversight_rl.dgm.hjb import BenchmarkHJB, StatePoints
 from oversight_rl.dgm.train import residual_audit, train
 from oversight_rl.envs.factory import EnvConfig, EnvSpec, torch_dtype
 from oversight_rl.envs.resources import check_solve_memory
 from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
 from oversight_rl.evaluation.stats import format_table
 from oversight_rl.physics.configurations import configuration_label
-from oversight_rl.physics.regimes import STARTS
 from oversight_rl.physics.threads import use_threads
 from oversight_rl.runs.finish import finish
 from oversight_rl.runs.folder import announce, claim
 from oversight_rl.runs.record import command_line
 
 log = logging.getLogger(__name__)
-
-
-def network_values(hjb: BenchmarkHJB, values, starts) -> dict[str, float]:
-    """The networks' ``V_i(0, x0, z = 0, zeta = r0)`` for each start ``i``."""
-    p = hjb.params
-    dtype = next(values[0].parameters()).dtype
-    one = torch.ones(1, dtype=dtype)
-    points = StatePoints(0.0 * one, p.x0 * one, torch.zeros(1, 2, hjb.n_filters, dtype=dtype),
-                         p.r0 * one if hjb.with_error else None)
-    with torch.no_grad():
-        row = hjb.inputs(points)
-        return {s: float(values[STARTS[s]](row)[0]) for s in starts}
 
 
 def _valid_means(records: dict[str, dict]) -> dict[str, float]:
@@ -142,7 +129,7 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     eval_start = time.perf_counter()
     summary = final.summarise(final.run(policy))
     eval_seconds = time.perf_counter() - eval_start
-    predicted = network_values(hjb, values, starts)
+    predicted = start_values(hjb, values, starts)
     wall = time.perf_counter() - wall_start
 
     report = {

@@ -13,6 +13,7 @@ from hydra import compose, initialize_config_module
 from hydra.errors import InstantiationException
 
 from oversight_rl.app.store import register_configs
+from oversight_rl.dgm.bound import lagrangian_bound
 from oversight_rl.dgm.checkpoint import load_oracle
 from oversight_rl.dgm.index import IndexPolicy, allocate, index, oracle_prices, static
 from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
@@ -153,13 +154,13 @@ def test_index_priority_is_the_oracle_advantage_less_the_threshold(recommender, 
 
 def test_oracle_prices_and_refusals(oracle):
     high = load_oracle(str(ORACLE_125), ModelParams(human_cost_scale=1.25))
-    assert oracle_prices(high, Network(agents=2), ModelParams()) == pytest.approx(
+    assert oracle_prices(high.hjb.params, Network(agents=2), ModelParams()) == pytest.approx(
         [0.8125, 0.8125])
-    assert oracle_prices(oracle, Network(agents=2), ModelParams()) == [0.0, 0.0]
+    assert oracle_prices(oracle.hjb.params, Network(agents=2), ModelParams()) == [0.0, 0.0]
     with pytest.raises(ValueError, match=r"agent 1's: excitation_scale=1.5 \(oracle: 1.0\)"):
-        oracle_prices(oracle, Network(agents=2, excitation_scale=[1, 1.5]), ModelParams())
+        oracle_prices(oracle.hjb.params, Network(agents=2, excitation_scale=[1, 1.5]), ModelParams())
     with pytest.raises(ValueError, match="negative price"):
-        oracle_prices(oracle, Network(agents=2, human_cost_scale=[1, 1.25]), ModelParams())
+        oracle_prices(oracle.hjb.params, Network(agents=2, human_cost_scale=[1, 1.25]), ModelParams())
     with pytest.raises(ValueError, match=r"^policy\.oracle is not set"):
         index()
     with pytest.raises(ValueError, match=r"^policy\.oracle=.* holds no solved network"):
@@ -244,3 +245,27 @@ def test_evaluate_refuses_bad_network_input(tmp_path, overrides, message):
         evaluate(_compose(*overrides), tmp_path / "run")
     assert re.search(message, one_line(info.value)), one_line(info.value)
     assert not (tmp_path / "run/summary.json").exists()
+
+
+def test_lagrangian_bound_by_definition():
+    """min over the solved prices of sum_i V^i_lambda(s^i_0) + lambda m T, with the values the
+    solves recorded for their networks at the start (benchmark.json), and refusals."""
+    files = [json.loads((folder / "benchmark.json").read_text()) for folder in (ORACLE,
+                                                                              ORACLE_125)]
+    net = Network(agents=3, supervisors=1)
+    bound = lagrangian_bound([ORACLE, ORACLE_125], net, ModelParams())
+    for start, humans in (("ai_start", 0), ("human_start", 1)):
+        sums = [humans * f["network_value"]["human_start"]
+                + (3 - humans) * f["network_value"]["ai_start"] + price * 1 * 8.0
+                for f, price in zip(files, (0.0, 0.8125), strict=True)]
+        assert [r["dgm"] for r in bound[start]["prices"]] == pytest.approx(sums, abs=1e-4)
+        assert bound[start]["estimate"] == min(r["dgm"] for r in bound[start]["prices"])
+        mc = bound[start]["prices"][0]
+        assert mc["monte_carlo"] == pytest.approx(
+            humans * files[0]["value"]["human_start"]["mean"]
+            + (3 - humans) * files[0]["value"]["ai_start"]["mean"])
+    with pytest.raises(ValueError, match=r"^coupling=0.1: the Lagrangian bound holds for "):
+        lagrangian_bound([ORACLE], Network(agents=2, coupling=0.1), ModelParams())
+    with pytest.raises(ValueError, match="different prices"):
+        lagrangian_bound([ORACLE_125], Network(agents=2, human_cost_scale=[1, 1.1]),
+                         ModelParams())

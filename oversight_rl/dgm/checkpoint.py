@@ -9,10 +9,11 @@ import torch
 
 from oversight_rl.common.sealed import load_sealed, save_sealed
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
-from oversight_rl.dgm.hjb import BenchmarkHJB, OracleHJB, PureHumanHJB
+from oversight_rl.dgm.hjb import BenchmarkHJB, OracleHJB, PureHumanHJB, StatePoints
 from oversight_rl.dgm.network import DGMValue
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
+from oversight_rl.physics.regimes import STARTS
 
 CHECKPOINT_NAME = "network.pt"
 CHECKPOINT_VERSION = 2  # 2: sealed with a digest (oversight_rl.common.sealed)
@@ -56,6 +57,18 @@ def save_networks(path: Path, values: torch.nn.ModuleList, spec: NetworkSpec,
     save_sealed(path, KIND, {"version": CHECKPOINT_VERSION, "spec": asdict(spec),
                              "params": params.to_dict(), "state_dict": dict(values.state_dict()),
                              **extra})
+
+
+def start_values(hjb: BenchmarkHJB, values, starts) -> dict[str, float]:
+    """The networks' ``V_i(0, x0, z = 0, zeta = r0)`` for each start ``i``."""
+    p = hjb.params
+    dtype = next(values[0].parameters()).dtype
+    one = torch.ones(1, dtype=dtype)
+    points = StatePoints(0.0 * one, p.x0 * one, torch.zeros(1, 2, hjb.n_filters, dtype=dtype),
+                         p.r0 * one if hjb.with_error else None)
+    with torch.no_grad():
+        row = hjb.inputs(points)
+        return {s: float(values[STARTS[s]](row)[0]) for s in starts}
 
 
 def load_solved(path: str | Path) -> tuple[BenchmarkHJB, torch.nn.ModuleList, NetworkSpec, dict]:

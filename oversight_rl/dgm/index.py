@@ -62,14 +62,15 @@ def allocate(priority: torch.Tensor, regime: torch.Tensor, free: torch.Tensor, f
     return torch.where(take, take_rate, torch.where(ai, torch.zeros_like(priority), back_rate))
 
 
-def oracle_prices(oracle: GreedyHJBPolicy, network: Network, params: ModelParams) -> list[float]:
-    """The price ``lambda^i = (s_oracle - s_i) k0`` of each agent (``s``: ``human_cost_scale``).
+def oracle_prices(solved: ModelParams, network: Network, params: ModelParams) -> list[float]:
+    """The price ``lambda^i = (s_oracle - s_i) k0`` of each agent of an oracle solved for the
+    parameters ``solved`` (``s``: ``human_cost_scale``).
 
     Raises:
         ValueError: unless every agent's parameters equal the oracle's but for the human cost,
             and the oracle's human cost is at least the agent's (``lambda >= 0``).
     """
-    mine = oracle.hjb.params
+    mine = solved
     prices = []
     for i, agent in enumerate(network.agent_params(params)):
         same = dataclasses.replace(agent, human_cost_scale=mine.human_cost_scale)
@@ -96,7 +97,7 @@ class OracleHumanControls:
         self.oracle = oracle
 
     def check_network(self, network: Network, params: ModelParams) -> None:
-        oracle_prices(self.oracle, network, params)
+        oracle_prices(self.oracle.hjb.params, network, params)
 
     def __call__(self, agents: TensorDictBase) -> torch.Tensor:
         human = self.oracle.hjb.greedy_controls(
@@ -127,7 +128,7 @@ class IndexPolicy(Policy):
 
     def check_network(self, network: Network, params: ModelParams) -> None:
         """Refuse an oracle of other parameters; record each agent's price."""
-        self.prices = oracle_prices(self.oracle, network, params)
+        self.prices = oracle_prices(self.oracle.hjb.params, network, params)
 
     def priority(self, agents: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Every agent's priority ``[n, N]`` and the oracle's Human ``(a, e)`` ``[n, N, 2]``."""
