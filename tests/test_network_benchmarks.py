@@ -269,3 +269,23 @@ def test_lagrangian_bound_by_definition():
     with pytest.raises(ValueError, match="different prices"):
         lagrangian_bound([ORACLE_125], Network(agents=2, human_cost_scale=[1, 1.1]),
                          ModelParams())
+
+
+def test_bench_sim_runs_the_network_beside_one_agent(tmp_path, capsys):
+    from oversight_rl.bench.__main__ import main
+
+    out = tmp_path / "sim.json"
+    main(["sim", "--batch", "8", "--decisions", "2", "--repeats", "1", "--warmup", "1",
+          "--profile-decisions", "2", "--threads", "1", "--agents", "3", "--json", str(out)])
+    result = json.loads(out.read_text())
+    rows = {(r["agents"], r["layer"]): r for r in result["results"]}
+    assert set(rows) == {(a, layer) for a in (1, 3) for layer in "abcd"}
+    for (a, _), r in rows.items():
+        assert r["agent_path_microsteps_per_s_median"] == pytest.approx(
+            a * r["path_microsteps_per_s_median"])
+    assert [line["layer"] for line in result["network"]] == list("abcd")
+    for line in result["network"]:
+        assert line["ratio"] == pytest.approx(
+            rows[(3, line["layer"])]["agent_path_microsteps_per_s_median"]
+            / rows[(1, line["layer"])]["agent_path_microsteps_per_s_median"])
+    assert "(d) NetworkEvaluator.run" in capsys.readouterr().out

@@ -33,6 +33,8 @@ def main(argv: list[str] | None = None) -> None:
                      help="torch's intra-op threads, or auto (default: torch's)")
     sim.add_argument("--kernel-threads", type=threads_argument,
                      help="threads of the compiled microsteps (default: as torch)")
+    sim.add_argument("--agents", type=int, default=1,
+                     help="also run the layers on a network of this many agents (eager)")
     sim.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     sim.set_defaults(func=bench_sim)
     sub.add_parser(

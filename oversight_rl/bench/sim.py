@@ -3,7 +3,7 @@
     python -m oversight_rl.bench sim [--batch 1024 4096] [--dtype float32|float64]
         [--microstep eager compiled] [--decisions 160] [--repeats 3] [--warmup 10]
         [--profile-decisions 20] [--seed 2024] [--threads N|auto] [--kernel-threads N|auto]
-        [--json PATH]
+        [--agents N] [--json PATH]
 
 ``sim`` runs the pure-AI policy (initial regime AI, ``nu = 0``) through four layers and reports
 path-microsteps per second (paths x microsteps per decision x decisions):
@@ -16,7 +16,12 @@ path-microsteps per second (paths x microsteps per decision x decisions):
         horizon).
 
 Each ``--microstep`` variant (the eager reference and the compiled interval, ``env.microstep``)
-runs every layer, in one run, so the two compare on the same machine state.
+runs every layer, in one run, so the two compare on the same machine state. ``--agents N``
+(``N > 1``) runs the same four layers on a network of ``N`` identical uncoupled agents with one
+supervisor, all under the AI (``NetworkOversightEnv``, ``make_network_env``,
+``NetworkEvaluator``; eager microsteps only), beside the single-agent layers in the same run;
+every row gives ``agent_path_microsteps_per_s_*`` (paths x agents x microsteps per second), and
+the summary the network's rate per layer against the single agent's.
 Layers (a) to (c) are timed from the reset state, after one short warm-up run (``--warmup``
 decisions); (d) is warmed up by a 2-path evaluation. Every run uses the same seed, so each repeat
 and each layer simulates the same paths. Then "where the time goes" for the largest batch: a
@@ -45,11 +50,13 @@ from torchrl.envs.transforms import Transform
 
 from oversight_rl.common.checks import check_range, check_seed, check_writable
 from oversight_rl.envs import TurbulentOversightEnv
-from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env
+from oversight_rl.envs.factory import DTYPES, EnvSpec, make_env, make_network_env
+from oversight_rl.envs.network import GROUP, NetworkOversightEnv
 from oversight_rl.envs.resources import check_memory
 from oversight_rl.evaluation.baselines import PureAIPolicy
-from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.evaluator import Evaluator, NetworkEvaluator
 from oversight_rl.physics import compiled
+from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.regimes import AI
@@ -61,6 +68,12 @@ LAYERS = {
     "b": "(b) TurbulentOversightEnv",
     "c": "(c) make_env + policy",
     "d": "(d) Evaluator.run",
+}
+NETWORK_LAYERS = {  # the same layers on a network of agents (--agents)
+    "a": "(a) Simulator.advance",
+    "b": "(b) NetworkOversightEnv",
+    "c": "(c) make_network_env + policy",
+    "d": "(d) NetworkEvaluator.run",
 }
 
 
@@ -114,21 +127,34 @@ def _policy_steps(env, td: TensorDictBase, policy, decisions: int) -> tuple[floa
 
 
 class _Setup:
-    """The objects of one (batch, dtype) measurement, built once and reused by every repeat."""
+    """The objects of one (batch, dtype, agents) measurement, built once and reused by every
+    repeat."""
 
     def __init__(self, params, recommender, n: int, dtype: torch.dtype, seed: int,
-                 microstep: str = "eager") -> None:
+                 microstep: str = "eager", agents: int = 1) -> None:
         self.params, self.recommender, self.n, self.dtype, self.seed = (
             params, recommender, n, dtype, seed,
         )
-        self.microstep = microstep
-        self.spec = EnvSpec(params, dtype, recommender=recommender, microstep=microstep)
-        self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, seed=seed,
-                                         dtype=dtype, recommender=recommender,
-                                         microstep=microstep)
-        self.full = make_env(self.spec, n, AI, seed=seed)
-        self.action = torch.zeros(n, 3, dtype=dtype)
+        self.microstep, self.agents = microstep, agents
+        network = Network(agents=agents)
+        self.spec = EnvSpec(params, dtype, recommender=recommender, microstep=microstep,
+                            network=network)
         self.policy = PureAIPolicy()
+        if agents == 1:
+            self.raw = TurbulentOversightEnv(params, batch_size=n, initial_regime=AI, seed=seed,
+                                             dtype=dtype, recommender=recommender,
+                                             microstep=microstep)
+            self.full = make_env(self.spec, n, AI, seed=seed)
+            self.action_key, self.action = "action", torch.zeros(n, 3, dtype=dtype)
+            self.evaluator = Evaluator
+        else:
+            self.raw = NetworkOversightEnv(params, network, batch_size=n,
+                                           initial_regime="all_ai", seed=seed, dtype=dtype,
+                                           recommender=recommender, microstep=microstep)
+            self.full = make_network_env(self.spec, n, "all_ai", seed=seed)
+            self.action_key = (GROUP, "action")
+            self.action = torch.zeros(n, agents, 3, dtype=dtype)
+            self.evaluator = NetworkEvaluator
 
     def run(self, layer: str, decisions: int) -> float:
         """Seconds of ``decisions`` decisions of ``layer`` (from the reset state; (d): a whole
@@ -136,22 +162,23 @@ class _Setup:
         with torch.no_grad():
             if layer == "d":
                 t0 = time.perf_counter()
-                spec = EnvSpec(self.params, self.dtype, microstep=self.microstep)
-                Evaluator(spec, paths=self.n, seed=self.seed, starts=["ai_start"],
-                          progress=False).run(self.policy)
+                spec = EnvSpec(self.params, self.dtype, microstep=self.microstep,
+                               network=self.spec.network)
+                self.evaluator(spec, paths=self.n, seed=self.seed, starts=["ai_start"],
+                               progress=False).run(self.policy)
                 return time.perf_counter() - t0
             env = self.raw if layer in "ab" else self.full
             env.set_seed(self.seed)
             td = env.reset()
             if layer == "a":
-                sim, state, action = env.sim, env.state, self.action
+                sim, state, action = env.sim, env.state, self.action.reshape(-1, 3)
                 t0 = time.perf_counter()
                 for _ in range(decisions):
                     state, _ = sim.advance(state, action)
             elif layer == "b":
                 t0 = time.perf_counter()
                 for _ in range(decisions):
-                    td.set("action", self.action)
+                    td.set(self.action_key, self.action)
                     td = env.step_mdp(env.step(td))
             else:
                 return _policy_steps(env, td, self.policy, decisions)[0]
@@ -160,8 +187,8 @@ class _Setup:
     def warm_up(self, layer: str, decisions: int) -> None:
         if layer == "d":
             with torch.no_grad():
-                Evaluator(self.spec, paths=2, seed=self.seed, starts=["ai_start"],
-                          progress=False).run(self.policy)
+                self.evaluator(self.spec, paths=2, seed=self.seed, starts=["ai_start"],
+                               progress=False).run(self.policy)
         else:
             self.run(layer, decisions)
 
@@ -176,7 +203,7 @@ def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int
     best, median = min(per_decision), statistics.median(per_decision)
     return {
         "layer": layer,
-        "name": LAYERS[layer],
+        "name": (LAYERS if setup.agents == 1 else NETWORK_LAYERS)[layer],
         "microstep": setup.microstep,
         "batch": setup.n,
         "dtype": str(setup.dtype).removeprefix("torch."),
@@ -188,7 +215,30 @@ def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int
         "ms_per_decision_median": median * 1e3,
         "path_microsteps_per_s_best": setup.n * p.microsteps_per_decision / best,
         "path_microsteps_per_s_median": setup.n * p.microsteps_per_decision / median,
+        "agents": setup.agents,
+        "agent_path_microsteps_per_s_best": setup.n * setup.agents
+        * p.microsteps_per_decision / best,
+        "agent_path_microsteps_per_s_median": setup.n * setup.agents
+        * p.microsteps_per_decision / median,
     }
+
+
+def network_rates(rows: list[dict], agents: int) -> list[dict]:
+    """Per layer and batch (eager microsteps), the network's median agent-path-microsteps per
+    second against the single agent's measured in the same run (empty for one agent)."""
+    if agents == 1:
+        return []
+    key = {(r["layer"], r["batch"], r["agents"]): r for r in rows if r["microstep"] == "eager"}
+    out = []
+    for (layer, batch, n_agents), row in key.items():
+        if n_agents != agents:
+            continue
+        single = key[(layer, batch, 1)]["agent_path_microsteps_per_s_median"]
+        network = row["agent_path_microsteps_per_s_median"]
+        out.append({"layer": layer, "name": row["name"], "batch": batch, "agents": agents,
+                    "network_median": network, "single_median": single,
+                    "ratio": network / single})
+    return out
 
 
 # ------------------------------------------------------------------------- where the time goes
@@ -345,23 +395,24 @@ def torchrl_floor(setup: _Setup, decisions: int) -> float:
 
 
 # ---------------------------------------------------------------------------------- report
-_HEAD = (f"{'layer':<27} {'microstep':>9} {'batch':>6} {'dtype':>8} {'s/horizon':>10} "
-         f"{'median':>8} "
-         f"{'path-microsteps/s':>18} {'overhead ms/dec':>16}")
+_HEAD = (f"{'layer':<31} {'microstep':>9} {'batch':>6} {'agents':>6} {'dtype':>8} "
+         f"{'s/horizon':>10} {'median':>8} "
+         f"{'agent-path-microsteps/s':>24} {'overhead ms/dec':>16}")
 
 
 def _print_row(row: dict, previous: dict | None) -> None:
     """One table line (printed as soon as it is measured); sets the row's overhead."""
     row["overhead_ms_per_decision"] = (
         row["ms_per_decision_best"] - previous["ms_per_decision_best"]
-        if previous is not None and (previous["batch"], previous["microstep"])
-        == (row["batch"], row["microstep"]) else None
+        if previous is not None and (previous["batch"], previous["microstep"], previous["agents"])
+        == (row["batch"], row["microstep"], row["agents"]) else None
     )
     overhead = row["overhead_ms_per_decision"]
     overhead = "-" if overhead is None else f"{overhead:+.2f}"
-    print(f"{row['name']:<27} {row['microstep']:>9} {row['batch']:>6} {row['dtype']:>8} "
-          f"{row['s_per_horizon_best']:>10.3f} {row['s_per_horizon_median']:>8.3f} "
-          f"{row['path_microsteps_per_s_best']:>18,.0f} {overhead:>16}", flush=True)
+    print(f"{row['name']:<31} {row['microstep']:>9} {row['batch']:>6} {row['agents']:>6} "
+          f"{row['dtype']:>8} {row['s_per_horizon_best']:>10.3f} "
+          f"{row['s_per_horizon_median']:>8.3f} "
+          f"{row['agent_path_microsteps_per_s_best']:>24,.0f} {overhead:>16}", flush=True)
 
 
 def _print_where(where: dict) -> None:
@@ -406,6 +457,9 @@ def bench_sim(args: argparse.Namespace) -> dict:
     for batch in args.batch:
         check_range("--batch", batch, 1, integer=True)
         check_memory(params, batch, "--batch")
+    check_range("--agents", args.agents, 1, integer=True)
+    for batch in args.batch:
+        check_memory(params, batch * args.agents, "--batch x --agents")
     check_seed("--seed", args.seed)
     check_writable("--json", args.json)  # before the benchmark, not after it
     use_threads(args.threads, args.kernel_threads)
@@ -417,6 +471,7 @@ def bench_sim(args: argparse.Namespace) -> dict:
         "decisions_per_episode": full, "microsteps_per_decision": params.microsteps_per_decision,
         "repeats": args.repeats, "warmup_decisions": args.warmup, "seed": args.seed,
         "profile_decisions": args.profile_decisions, "microsteps": args.microstep,
+        "agents": args.agents,
     }
     print("oversight_rl.bench sim: pure-AI policy (initial regime AI, nu = 0)")
     print(f"machine: {machine['platform']}, {machine['cpu_count']} CPUs ({machine['cpu']}, "
@@ -438,13 +493,23 @@ def bench_sim(args: argparse.Namespace) -> dict:
     rows = []
     for n in args.batch:
         for microstep in args.microstep:
-            setup = _Setup(params, recommender, n, dtype, args.seed, microstep)
-            for layer in LAYERS:
-                rows.append(measure(setup, layer, args.decisions, args.repeats, args.warmup))
-                _print_row(rows[-1], rows[-2] if len(rows) > 1 else None)
+            for agents in sorted({1, args.agents}):
+                if agents > 1 and microstep != "eager":
+                    continue  # the compiled interval simulates one agent
+                setup = _Setup(params, recommender, n, dtype, args.seed, microstep, agents)
+                for layer in LAYERS:
+                    rows.append(measure(setup, layer, args.decisions, args.repeats,
+                                        args.warmup))
+                    _print_row(rows[-1], rows[-2] if len(rows) > 1 else None)
     print("s/horizon: best of the repeats (median next to it), scaled to a full horizon; "
-          "path-microsteps/s from the best;\noverhead: best ms per decision minus the previous "
-          "layer's at the same batch and microstep.")
+          "agent-path-microsteps/s (paths x agents x microsteps per s) from the best;\n"
+          "overhead: best ms per decision minus the previous layer's at the same batch, "
+          "microstep and agents.")
+    network = network_rates(rows, args.agents)
+    for line in network:
+        print(f"{line['name']:<31} batch {line['batch']:>6}: {line['agents']} agents "
+              f"{line['network_median']:>14,.0f} against one agent {line['single_median']:>14,.0f}"
+              f" agent-path-microsteps/s (median), ratio {line['ratio']:.3f}")
 
     decisions = min(args.profile_decisions, full)
     where = {}
@@ -466,8 +531,8 @@ def bench_sim(args: argparse.Namespace) -> dict:
 
     elapsed = time.perf_counter() - started
     print(f"\nbenchmark wall time {elapsed:.1f} s")
-    result = {"machine": machine, "config": config, "results": rows, "where": where,
-              "wall_s": elapsed}
+    result = {"machine": machine, "config": config, "results": rows, "network": network,
+              "where": where, "wall_s": elapsed}
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)
