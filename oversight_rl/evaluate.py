@@ -9,7 +9,7 @@
 
 A network (``env.agents > 1``, or a policy that acts on networks only: ``static``, ``index``)
 is evaluated by :class:`~oversight_rl.evaluation.evaluator.NetworkEvaluator`: the summary holds
-the network's statistics and every agent's (docs/model.md section 11.8).
+the network's statistics and every agent's (docs/model.md section 11.7).
 
 The run folder (Hydra's output directory, a new one for each run) receives ``summary.json``
 (what ran, then each start), ``table.md`` and ``run_info.json`` (method, seed, versions, commit,

@@ -1,5 +1,5 @@
-"""The network benchmarks (docs/model.md section 11.7): pure AI, the static assignment and the
-index policy, pinned by their definitions; the network evaluation (section 11.8)."""
+"""The network benchmarks (docs/model.md section 11.6): pure AI, the static assignment and the
+index policy, pinned by their definitions; the network evaluation (section 11.7)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The Lagrangian bound estimate of a network at ``c = 0`` (docs/model.md section 11.7).
+"""The Lagrangian bound estimate of a network at ``c = 0`` (docs/model.md section 11.6).
 
 For every price ``lambda >= 0``, ``V <= sum_i V^i_lambda(s^i_0) + lambda m T``, with
 ``V^i_lambda`` the single-agent oracle value at the human cost ``k0 + lambda``. With the solved

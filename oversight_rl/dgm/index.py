@@ -1,5 +1,5 @@
 """The index policy of a network of agents, and the static assignment under the oracle's Human
-controls (docs/model.md section 11.7).
+controls (docs/model.md section 11.6).
 
 Every agent's priority is the solved single-agent oracle's advantage of supervision at its own
 state, ``V_Human(s^i) - V_AI(s^i)`` (an oracle solved at the human cost ``k0 + lambda`` gives
@@ -110,7 +110,7 @@ class IndexPolicy(Policy):
 
     Args:
         oracle: the oracle's greedy policy (its value networks ``V_0``, ``V_1``).
-        threshold: subtracted from every priority (``>= 0``; docs/model.md section 11.7 says
+        threshold: subtracted from every priority (``>= 0``; docs/model.md section 11.6 says
             what it approximates).
         name: label in tables (default ``Index(lambda=..., threshold=...)``).
     """

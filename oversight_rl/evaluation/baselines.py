@@ -1,5 +1,5 @@
 """Fixed benchmark policies: pure AI and constant controls, and for a network of agents pure AI
-and the static assignment (docs/model.md section 11.7).
+and the static assignment (docs/model.md section 11.6).
 
 All follow the policy contract of :mod:`oversight_rl.envs.policy`.
 """

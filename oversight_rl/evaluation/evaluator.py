@@ -207,7 +207,7 @@ class Evaluator:
 
 class NetworkEvaluator(Evaluator):
     """Evaluates network policies (``envs`` holding ``"network"``) on common-noise paths of a
-    network of agents (``spec.network``; docs/model.md section 11.8).
+    network of agents (``spec.network``; docs/model.md section 11.7).
 
     The starts: ``ai_start`` (every agent AI) and ``human_start`` (the first ``m`` agents Human,
     the others AI: the network env's ``supervised``). Agent ``i`` of path ``p`` draws from the
