@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The network benchmarks of this folder's README: every policy on the same 1,024 common-noise
+# paths per start (eval.seed 2024), N in {2, 4}, m = 1, c in {0, 0.5 / (N - 1)}.
+# Run from the repository root: bash outputs/reports/network/benchmarks/run.sh
+set -euo pipefail
+out=outputs/reports/network/benchmarks/runs
+paths=${PATHS:-1024}
+python=${PYTHON:-.venv/bin/python}
+for agents in 2 4; do
+  for coupling in 0 $($python -c "print(0.5 / ($agents - 1))"); do
+    config="N${agents}_m1_c$($python -c "print(round($coupling, 4))")"
+    for policy in pure_ai static "static policy.oracle=outputs/reports/oracle" \
+        "index policy.oracle=outputs/reports/oracle" \
+        "index policy.oracle=outputs/reports/maps/oracles/human_cost_1.25"; do
+      name=$(echo "$policy" | sed -e 's/ policy.oracle=outputs\/reports\/oracle/_oracle/' \
+        -e 's/ policy.oracle=outputs\/reports\/maps\/oracles\/human_cost_1.25/_lambda0.8125/')
+      dir=$out/$config/$name
+      [ -f "$dir/summary.json" ] && continue
+      start=$(date +%s)
+      $python -m oversight_rl.evaluate env=network env.agents=$agents env.supervisors=1 \
+        env.coupling=$coupling policy=$policy eval.paths=$paths eval.progress=false threads=1 \
+        hydra.run.dir=$dir > /dev/null 2>&1 || { echo "FAILED $config $name"; continue; }
+      echo "$config $name $(( $(date +%s) - start )) s"
+    done
+  done
+done
