@@ -80,7 +80,28 @@ def main() -> None:
               *(f"| {c} | {r} | {m} | {w:.1f} |" for c, r, m, w in walls)]
     (HERE / "table.md").write_text("\n".join(head + md + timing) + "\n")
     figure(rows)
-    print(f"wrote {HERE / 'table.csv'} ({len(rows)} rows), table.md, figure.png")
+    development()
+    print(f"wrote {HERE / 'table.csv'} ({len(rows)} rows), table.md, figure.png, dev.md")
+
+
+def development() -> None:
+    """dev.md: the index sweep of dev.sh (256 development paths per start, seed 1) and each
+    configuration's best setting by the mean of the two starts' objectives."""
+    best, lines = {}, ["| config | policy | all_ai | supervised | mean of the starts |",
+                       "| --- | --- | --- | --- | --- |"]
+    for run in sorted((HERE / "dev").glob("*/*/summary.json")):
+        summary = json.loads(run.read_text())
+        config = run.parent.parent.name
+        cells = [summary[s]["network"]["objective"] for s in START_NAMES]
+        mean = sum(c["mean"] for c in cells) / len(cells)
+        lines.append(f"| {config} | {summary['method']} | "
+                     + " | ".join(f"{c['mean']:.3f} [{c['ci_low']:.3f}, {c['ci_high']:.3f}]"
+                                  for c in cells) + f" | {mean:.3f} |")
+        if config not in best or mean > best[config][1]:
+            best[config] = (summary["method"], mean)
+    lines += ["", "Best by the mean of the starts:", "",
+              *(f"* {config}: {method} ({mean:.3f})" for config, (method, mean) in best.items())]
+    (HERE / "dev.md").write_text("\n".join(lines) + "\n")
 
 
 def figure(rows: list[dict]) -> None:
