@@ -34,6 +34,7 @@ register_configs()
 ROOT = Path(__file__).resolve().parents[1]
 ORACLE = ROOT / "outputs/reports/oracle"
 ORACLE_125 = ROOT / "outputs/reports/maps/oracles/human_cost_1.25"
+ORACLE_EXC15 = ROOT / "outputs/reports/maps/oracles/excitation_1.5"
 
 
 @pytest.fixture(scope="module")
@@ -169,6 +170,31 @@ def test_oracle_prices_and_refusals(oracle):
         static(oracle=str(ROOT))
     with pytest.raises(ValueError, match=r"^policy\.threshold=-1"):
         IndexPolicy(oracle, threshold=-1.0)
+
+
+def test_index_of_agents_with_their_own_oracles(recommender, oracle):
+    """A heterogeneous network (agent 1 at excitation 1.5): agent i's priority and Human
+    controls are its own oracle's, column by column; the oracles' order matters."""
+    risky = load_oracle(str(ORACLE_EXC15), ModelParams(excitation_scale=1.5))
+    net = Network(agents=3, excitation_scale=[1, 1.5, 1])
+    td = _network_td(recommender, net, steps=2)
+    policy = IndexPolicy([oracle, risky, oracle])
+    policy.check_network(net, ModelParams())
+    assert policy.prices == [0.0, 0.0, 0.0]
+    priority, human = policy.priority(td[GROUP])
+    for i, own in enumerate([oracle, risky, oracle]):
+        loc = own.human_local(own.points(td[GROUP][:, i]))
+        assert torch.equal(priority[:, i], loc.value - loc.value_other)
+        controls = own.hjb.greedy_controls(HUMAN, loc)
+        assert torch.equal(human[:, i], torch.stack([controls.action, controls.effort], -1))
+    loc = oracle.human_local(oracle.points(td[GROUP][:, 1]))
+    assert not torch.allclose(priority[:, 1], loc.value - loc.value_other)
+    out = policy(td.clone())
+    assert out[GROUP, "action"].shape == (6, 3, 3)
+    with pytest.raises(ValueError, match=r"agent 1's: excitation_scale=1.5 \(oracle: 1.0\)"):
+        IndexPolicy([oracle, oracle, oracle]).check_network(net, ModelParams())
+    with pytest.raises(ValueError, match=r"lists 2 oracles; allowed: one, or one per agent"):
+        IndexPolicy([oracle, risky]).check_network(net, ModelParams())
 
 
 def test_network_statistics_are_sums_of_the_agents_path_by_path(recommender):

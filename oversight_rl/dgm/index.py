@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
@@ -31,15 +32,17 @@ from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
 
 
-def allocate(priority: torch.Tensor, regime: torch.Tensor, free: torch.Tensor, fee: float,
-             rate_cost: float, rate_max: float) -> torch.Tensor:
+def allocate(priority: torch.Tensor, regime: torch.Tensor, free: torch.Tensor,
+             fee: float | torch.Tensor, rate_cost: float | torch.Tensor,
+             rate_max: float | torch.Tensor) -> torch.Tensor:
     """Switching intensities ``[n, N]`` of the index rule.
 
     Args:
         priority: every agent's priority ``[n, N]``.
         regime: every agent's regime ``[n, N]`` (0 Human, 1 AI).
         free: free supervisors per path ``[n]``.
-        fee: the switching fee ``chi``; rate_cost: ``kappa``; rate_max: ``nu_max``.
+        fee: the switching fee ``chi``; rate_cost: ``kappa``; rate_max: ``nu_max`` (numbers, or
+            one per agent ``[N]``).
 
     Returns:
         For the AI agents of positive priority ranked below ``free`` (highest first, the lower
@@ -57,29 +60,38 @@ def allocate(priority: torch.Tensor, regime: torch.Tensor, free: torch.Tensor, f
     score = torch.where(candidate, priority, -math.inf)
     rank = score.argsort(dim=-1, descending=True, stable=True).argsort(dim=-1)
     take = candidate & (rank < free.reshape(-1, 1))
-    take_rate = ((priority - fee) / rate_cost).clamp(0.0, rate_max)
-    back_rate = ((-priority - fee) / rate_cost).clamp(0.0, rate_max)
+    rate_max = torch.as_tensor(rate_max, dtype=priority.dtype, device=priority.device)
+    take_rate = ((priority - fee) / rate_cost).clamp(min=0.0).minimum(rate_max)
+    back_rate = ((-priority - fee) / rate_cost).clamp(min=0.0).minimum(rate_max)
     return torch.where(take, take_rate, torch.where(ai, torch.zeros_like(priority), back_rate))
 
 
-def oracle_prices(solved: ModelParams, network: Network, params: ModelParams) -> list[float]:
+def oracle_prices(solved: ModelParams | Sequence[ModelParams], network: Network,
+                  params: ModelParams) -> list[float]:
     """The price ``lambda^i = (s_oracle - s_i) k0`` of each agent of an oracle solved for the
-    parameters ``solved`` (``s``: ``human_cost_scale``).
+    parameters ``solved`` (``s``: ``human_cost_scale``); ``solved`` is one oracle's parameters
+    for every agent or a list of one per agent.
 
     Raises:
-        ValueError: unless every agent's parameters equal the oracle's but for the human cost,
+        ValueError: unless every agent's parameters equal its oracle's but for the human cost,
             and the oracle's human cost is at least the agent's (``lambda >= 0``).
     """
-    mine = solved
+    agents = network.agent_params(params)
+    if isinstance(solved, ModelParams):
+        solved = [solved] * len(agents)
+    if len(solved) != len(agents):
+        raise ValueError(f"policy.oracle lists {len(solved)} oracles; allowed: one, or one per "
+                         f"agent (agents={len(agents)})")
     prices = []
-    for i, agent in enumerate(network.agent_params(params)):
+    for i, (agent, mine) in enumerate(zip(agents, solved, strict=True)):
         same = dataclasses.replace(agent, human_cost_scale=mine.human_cost_scale)
         if same != mine:
             a, b = same.to_dict(), mine.to_dict()
             differ = [f"{k}={a[k]} (oracle: {b[k]})" for k in a if a[k] != b[k]]
             raise ValueError(f"policy.oracle was solved for other parameters than agent {i}'s: "
-                             f"{', '.join(differ)}; allowed: an oracle of the agents' parameters "
-                             "but for human_cost_scale (the price)")
+                             f"{', '.join(differ)}; allowed: an oracle of the agent's parameters "
+                             "but for human_cost_scale (the price), one for every agent or a "
+                             "list of one per agent")
         price = (mine.human_cost_scale - agent.human_cost_scale) * agent.human_fixed_cost
         if price < -1e-12:
             raise ValueError(
@@ -106,10 +118,11 @@ class OracleHumanControls:
 
 
 class IndexPolicy(Policy):
-    """The index policy (module docstring) of a solved single-agent oracle.
+    """The index policy (module docstring) of solved single-agent oracles.
 
     Args:
-        oracle: the oracle's greedy policy (its value networks ``V_0``, ``V_1``).
+        oracle: the oracle's greedy policy (its value networks ``V_0``, ``V_1``) for every
+            agent, or a list of one per agent (agents of different parameters).
         threshold: subtracted from every priority (``>= 0``; docs/model.md section 11.6 says
             what it approximates).
         name: label in tables (default ``Index(lambda=..., threshold=...)``).
@@ -117,34 +130,52 @@ class IndexPolicy(Policy):
 
     envs = ("network",)
 
-    def __init__(self, oracle: GreedyHJBPolicy, threshold: float = 0.0,
-                 name: str | None = None) -> None:
-        if not oracle.hjb.switching:
+    def __init__(self, oracle: GreedyHJBPolicy | Sequence[GreedyHJBPolicy],
+                 threshold: float = 0.0, name: str | None = None) -> None:
+        oracles = [oracle] if isinstance(oracle, GreedyHJBPolicy) else list(oracle)
+        if not oracles or any(not o.hjb.switching for o in oracles):
             raise ValueError("policy.oracle holds the pure_human benchmark; allowed: a solve "
                              "folder of benchmark=oracle")
         check_range("policy.threshold", threshold, 0.0)
-        self.oracle, self.threshold, self.name = oracle, float(threshold), name
+        self.oracles, self.threshold, self.name = oracles, float(threshold), name
         self.prices: list[float] | None = None
+
+    def _per_agent(self, agents: int) -> list[GreedyHJBPolicy]:
+        return self.oracles * agents if len(self.oracles) == 1 else self.oracles
 
     def check_network(self, network: Network, params: ModelParams) -> None:
         """Refuse an oracle of other parameters; record each agent's price."""
-        self.prices = oracle_prices(self.oracle.hjb.params, network, params)
+        solved = [o.hjb.params for o in self.oracles]
+        self.prices = oracle_prices(solved[0] if len(solved) == 1 else solved, network, params)
 
     def priority(self, agents: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Every agent's priority ``[n, N]`` and the oracle's Human ``(a, e)`` ``[n, N, 2]``."""
         shape = agents.batch_size
-        loc = self.oracle.human_local(self.oracle.points(agents.reshape(-1)))
-        human = self.oracle.hjb.greedy_controls(HUMAN, loc)
+        if len(self.oracles) == 1:  # one oracle: every agent's rows at once
+            return self._priority(self.oracles[0], agents.reshape(-1), shape)
+        columns = [self._priority(o, agents[:, i], shape[:1])
+                   for i, o in enumerate(self._per_agent(shape[1]))]
+        return (torch.stack([c[0] for c in columns], 1), torch.stack([c[1] for c in columns], 1))
+
+    def _priority(self, oracle: GreedyHJBPolicy, rows: TensorDictBase, shape: torch.Size
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = oracle.human_local(oracle.points(rows))
+        human = oracle.hjb.greedy_controls(HUMAN, loc)
         priority = (loc.value - loc.value_other).reshape(shape) - self.threshold
         return priority, torch.stack([human.action, human.effort], -1).reshape(*shape, 2)
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         agents = tensordict.get(GROUP)
         priority, human = self.priority(agents)
-        p = self.oracle.hjb.params
+        params = [o.hjb.params for o in self._per_agent(agents.batch_size[1])]
+
+        def per_agent(name: str) -> torch.Tensor:
+            return priority.new_tensor([getattr(p, name) for p in params])
+
         nu = allocate(priority, agents.get("regime").squeeze(-1),
                       tensordict.get("free_supervisors").squeeze(-1).round().long(),
-                      p.switch_fee_scaled, p.switch_rate_cost, p.switch_rate_max)
+                      per_agent("switch_fee_scaled"), per_agent("switch_rate_cost"),
+                      per_agent("switch_rate_max"))
         action = torch.cat([human, nu[..., None]], -1)
         return tensordict.set((GROUP, "action"), action.to(agents.get("quality").dtype))
 
@@ -153,7 +184,8 @@ class IndexPolicy(Policy):
             return self.name
         prices = sorted(set(self.prices or ()))
         price = f"lambda={prices[0]:g}, " if len(prices) == 1 else ""
-        return f"Index({price}threshold={self.threshold:g})"
+        oracles = f"{len(self.oracles)} oracles, " if len(self.oracles) > 1 else ""
+        return f"Index({oracles}{price}threshold={self.threshold:g})"
 
 
 def _oracle(oracle: str | Path | None, quadrature: int) -> GreedyHJBPolicy:
@@ -166,10 +198,13 @@ def _oracle(oracle: str | Path | None, quadrature: int) -> GreedyHJBPolicy:
     return load_policy(oracle, quadrature)
 
 
-def index(oracle: str | Path | None = None, threshold: float = 0.0,
+def index(oracle: str | Path | Sequence[str | Path] | None = None, threshold: float = 0.0,
           quadrature: int = 3) -> IndexPolicy:
-    """The index policy of the oracle in the solve folder ``oracle`` (``policy=index``)."""
-    return IndexPolicy(_oracle(oracle, quadrature), threshold)
+    """The index policy of the oracle in the solve folder ``oracle``, or of a list of one solve
+    folder per agent (``policy=index``)."""
+    if isinstance(oracle, (str, Path)) or oracle is None:
+        return IndexPolicy(_oracle(oracle, quadrature), threshold)
+    return IndexPolicy([_oracle(folder, quadrature) for folder in oracle], threshold)
 
 
 def static(oracle: str | Path | None = None, action: float = 0.5, effort: float = 0.5,
