@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Development sweep of the index policy: the two solved prices x threshold {0, 0.5} on 256
+# Development sweep of the index policy: the three solved prices x threshold {0, 0.5} on 256
 # development paths per start (eval.seed=1, not the evaluation seed 2024).
 # Run from the repository root: bash outputs/reports/network/benchmarks/dev.sh
 set -euo pipefail
@@ -9,7 +9,8 @@ for agents in 2 4; do
   for coupling in 0 $($python -c "print(0.5 / ($agents - 1))"); do
     config="N${agents}_m1_c$($python -c "print(round($coupling, 4))")"
     for oracle in oracle:outputs/reports/oracle \
-        lambda0.8125:outputs/reports/maps/oracles/human_cost_1.25; do
+        lambda0.8125:outputs/reports/maps/oracles/human_cost_1.25 \
+        lambda1.625:outputs/reports/network/oracles/human_cost_1.5; do
       for threshold in 0 0.5; do
         dir=$out/$config/index_${oracle%%:*}_threshold$threshold
         [ -f "$dir/summary.json" ] && continue

@@ -20,19 +20,21 @@ from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 
 HERE = Path(__file__).resolve().parent
-ORACLES = ["outputs/reports/oracle", "outputs/reports/maps/oracles/human_cost_1.25"]
+ORACLES = ["outputs/reports/oracle", "outputs/reports/maps/oracles/human_cost_1.25",
+           "outputs/reports/network/oracles/human_cost_1.5"]
 START_NAMES = {"ai_start": "all_ai", "human_start": "supervised"}
 COLUMNS = ["config", "agents", "supervisors", "coupling", "policy", "start", "objective_mean",
            "ci_low", "ci_high", "per_agent_mean"]
 
 
 def main() -> None:
-    rows, md, walls = [], [], []
+    rows, md, walls, networks = [], [], [], {}
     for run in sorted((HERE / "runs").glob("*/*/summary.json")):
         summary = json.loads(run.read_text())
         info = json.loads((run.parent / "run_info.json").read_text())
         net = info["network"]
         config, policy = run.parent.parent.name, summary["method"]
+        networks[config] = Network(**net)
         walls.append((config, run.parent.name, policy, info["wall_time_s"]))
         for start, name in START_NAMES.items():
             if start not in summary:
@@ -51,10 +53,9 @@ def main() -> None:
                       f"{s['network']['refused']['mean']:.3f} | {human} |")
     configs = {(r["config"], r["agents"], r["supervisors"], r["coupling"]) for r in rows}
     for config, agents, supervisors, coupling in sorted(configs):
-        if coupling != 0:
-            continue
-        bound = lagrangian_bound(ORACLES, Network(agents=agents, supervisors=supervisors),
-                                 ModelParams())
+        if networks[config].coupled or not networks[config].identical:
+            continue  # the bound of identical uncoupled agents (one oracle per price)
+        bound = lagrangian_bound(ORACLES, networks[config], ModelParams())
         for start, name in START_NAMES.items():
             b = bound[start]
             mc = next(p for p in b["prices"] if p["lambda"] == b["lambda"])

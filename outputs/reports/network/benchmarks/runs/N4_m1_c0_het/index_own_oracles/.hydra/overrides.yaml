@@ -1,0 +1,10 @@
+- env=network
+- env.agents=4
+- env.supervisors=1
+- env.coupling=0
+- env.agent_scales.excitation_scale=[1,1,1,1.5]
+- policy=index
+- policy.oracle=[outputs/reports/oracle,outputs/reports/oracle,outputs/reports/oracle,outputs/reports/maps/oracles/excitation_1.5]
+- eval.paths=1024
+- eval.progress=false
+- threads=1

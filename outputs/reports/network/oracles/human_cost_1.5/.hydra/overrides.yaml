@@ -1,0 +1,4 @@
+- benchmark=oracle
+- env.params.human_cost_scale=1.5
+- solve.progress=false
+- eval.progress=false
