@@ -282,7 +282,7 @@ BAD = [
     ({"agents": 3, "supervisors": 0}, r"supervisors=0 is out of range"),
     ({"agents": 3, "coupling": -0.1}, r"coupling=-0.1 is out of range; allowed: finite numbers"),
     ({"agents": 2, "graph": [[1, 1], [1, 0]]},
-     r"non-zero diagonal; allowed: complete, ring, star or an 2 x 2 0/1 matrix"),
+     r"non-zero diagonal; allowed: complete, ring, star or a 0/1 matrix of shape 2 x 2"),
     ({"agents": 3, "graph": [[0, 1], [1, 0]]}, r"has shape \(2, 2\); allowed"),
     ({"agents": 2, "graph": [[0, 0.5], [1, 0]]}, r"entries other than 0 and 1"),
     ({"agents": 2, "graph": "grid"}, r"graph='grid' is not supported; allowed: complete, ring"),

@@ -165,8 +165,8 @@ def _graph(value, n: int) -> tuple[tuple[int, ...], ...]:
     if isinstance(value, str):
         if value not in GRAPHS:
             raise ValueError(
-                f"graph={value!r} is not supported; allowed: {', '.join(GRAPHS)} or an "
-                f"{n} x {n} 0/1 matrix with zero diagonal")
+                f"graph={value!r} is not supported; allowed: {', '.join(GRAPHS)} or a 0/1 "
+                f"matrix of shape {n} x {n} with zero diagonal")
         g = np.zeros((n, n), dtype=np.int64)
         if value == "complete":
             g = 1 - np.eye(n, dtype=np.int64)
@@ -182,7 +182,7 @@ def _graph(value, n: int) -> tuple[tuple[int, ...], ...]:
         g = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         g = None
-    allowed = f"allowed: {', '.join(GRAPHS)} or an {n} x {n} 0/1 matrix with zero diagonal"
+    allowed = f"allowed: {', '.join(GRAPHS)} or a 0/1 matrix of shape {n} x {n} with zero diagonal"
     if g is None or g.shape != (n, n):
         shape = "not a matrix" if g is None else f"shape {g.shape}"
         raise ValueError(f"graph={value!r} has {shape}; {allowed}")
