@@ -5,7 +5,7 @@
 set -euo pipefail
 out=outputs/reports/network/benchmarks/dev
 python=${PYTHON:-.venv/bin/python}
-for agents in 2 4; do
+for agents in ${AGENTS:-2 4 8}; do
   for coupling in 0 $($python -c "print(0.5 / ($agents - 1))"); do
     config="N${agents}_m1_c$($python -c "print(round($coupling, 4))")"
     for oracle in oracle:outputs/reports/oracle \

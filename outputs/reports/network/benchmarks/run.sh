@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # The network benchmarks of this folder's README: every policy on the same 1,024 common-noise
-# paths per start (eval.seed 2024), N in {2, 4}, m = 1, c in {0, 0.5 / (N - 1)}.
+# paths per start (eval.seed 2024), N in {2, 4, 8}, m = 1, c in {0, 0.5 / (N - 1)}.
 # Run from the repository root: bash outputs/reports/network/benchmarks/run.sh
 set -euo pipefail
 set -f  # the oracle lists ([a,b]) are words, not patterns
 out=outputs/reports/network/benchmarks/runs
 paths=${PATHS:-1024}
 python=${PYTHON:-.venv/bin/python}
-for agents in 2 4; do
+for agents in ${AGENTS:-2 4 8}; do
   for coupling in 0 $($python -c "print(0.5 / ($agents - 1))"); do
     config="N${agents}_m1_c$($python -c "print(round($coupling, 4))")"
     for policy in pure_ai static "static policy.oracle=outputs/reports/oracle" \
