@@ -16,19 +16,14 @@ import numpy as np
 
 from oversight_rl.calibration.fit import Calibration
 from oversight_rl.calibration.likelihood import PARAMETERS, SYMBOLS
+from oversight_rl.common.files import non_finite_as
 
 PARAMS_FILE = Path("conf") / "env" / "calibrated.yaml"  # inside the run folder
 
 
 def json_numbers(value):
     """``value`` with each non-finite float as the string ``"inf"``, ``"-inf"`` or ``"nan"``."""
-    if isinstance(value, dict):
-        return {k: json_numbers(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_numbers(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)  # 'inf', '-inf', 'nan'
-    return value
+    return non_finite_as(value, str)
 
 
 def summary(fit: Calibration) -> dict:

@@ -9,15 +9,21 @@ import math
 from pathlib import Path
 
 
+def non_finite_as(value, replace):
+    """A copy of nested dicts, lists and tuples with each non-finite float ``f`` replaced by
+    ``replace(f)``."""
+    if isinstance(value, dict):
+        return {k: non_finite_as(v, replace) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [non_finite_as(v, replace) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return replace(value)
+    return value
+
+
 def _plain(value):
     """JSON-safe copy: NaN and infinities become null."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    return non_finite_as(value, lambda _: None)
 
 
 def write_json(path: Path, data) -> None:

@@ -15,11 +15,12 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from oversight_rl.common.checks import check_range, check_seed
+from oversight_rl.common.checks import check_seed
 from oversight_rl.envs.resources import check_device, check_memory
 from oversight_rl.envs.turbulent_oversight import (
     _NOT_TERMINAL,
     check_action,
+    checked_batch,
     reward_without_terminal,
 )
 from oversight_rl.physics.network import Network
@@ -135,10 +136,7 @@ class NetworkOversightEnv(EnvBase):
         max_reported_incidents: int = 8,
         microstep: str = "eager",
     ) -> None:
-        if isinstance(batch_size, numbers.Integral) and not isinstance(batch_size, bool):
-            batch_size = int(batch_size)
-        check_range("batch_size", batch_size, 1, integer=True)
-        n = int(batch_size)
+        n = checked_batch(batch_size)
         check_device("device", device)
         params = as_params(params)
         self.network = network if network is not None else Network()

@@ -38,6 +38,14 @@ def reward_without_terminal(
     return components.index_select(-1, keep).sum(-1, keepdim=True)
 
 
+def checked_batch(batch_size) -> int:
+    """``batch_size`` as an int (a NumPy or torch integer taken), or ``ValueError`` naming it."""
+    if isinstance(batch_size, numbers.Integral) and not isinstance(batch_size, bool):
+        batch_size = int(batch_size)
+    check_range("batch_size", batch_size, 1, integer=True)
+    return int(batch_size)
+
+
 def check_action(
     action: torch.Tensor,
     shape: tuple[int, ...],
@@ -145,10 +153,7 @@ class TurbulentOversightEnv(EnvBase):
         max_reported_incidents: int = 8,
         microstep: str = "eager",
     ) -> None:
-        if isinstance(batch_size, numbers.Integral) and not isinstance(batch_size, bool):
-            batch_size = int(batch_size)
-        check_range("batch_size", batch_size, 1, integer=True)
-        n = int(batch_size)
+        n = checked_batch(batch_size)
         check_device("device", device)
         params = as_params(params)
         check_memory(params, n, "batch_size", dtype)

@@ -97,6 +97,21 @@ def _power_sum(times, stored, now, rho, minus_beta, one):  # pragma: no cover (c
     return h
 
 
+def _excitation(exact, times, stored, now, rho, minus_beta, one, zp, weights):  # pragma: no cover
+    """``(H_S, H_A)`` at ``now``: the power law over the stored incident ``times`` ``[2, C]``
+    when ``exact``, else the mixture's filters ``zp`` ``[2, K]`` weighted."""
+    h_s = one - one
+    h_a = one - one
+    if exact:
+        h_s = _power_sum(times[0], int(stored[0]), now, rho, minus_beta, one)
+        h_a = _power_sum(times[1], int(stored[1]), now, rho, minus_beta, one)
+    else:
+        for k in range(weights.shape[0]):
+            h_s += zp[0, k] * weights[k]
+            h_a += zp[1, k] * weights[k]
+    return h_s, h_a
+
+
 def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, counts,
               history, microstep, keys, a, e, nu, step_table, candidate_table, candidate_cdf,
               switch_cdf, pairs, tails, components, human_time, diffusion_qv, jump_qv, switches,
@@ -150,18 +165,8 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
             else:
                 alpha_drift, sigma_base, keep = a_hat * x_drift_gain, a_hat, ai_keep_effort
             sigma = sigma_base * sigma1 + sigma0
-            h_s = zero
-            h_a = zero
-            if exact:
-                now = np.float32(m) * dt
-                h_s = _power_sum(history[p, 0], int(counts[p, 0]), now, kernel_rho,
-                                 minus_kernel_beta, one)
-                h_a = _power_sum(history[p, 1], int(counts[p, 1]), now, kernel_rho,
-                                 minus_kernel_beta, one)
-            else:
-                for k in range(K):
-                    h_s += zp[0, k] * weights[k]
-                    h_a += zp[1, k] * weights[k]
+            h_s, h_a = _excitation(exact, history[p], counts[p], np.float32(m) * dt,
+                                   kernel_rho, minus_kernel_beta, one, zp, weights)
             lam_s = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
             lam_a = baseline_a + keep * (h_s * a_as + h_a * a_aa)
             lam_max = max(lam_max, lam_s, lam_a)
@@ -256,18 +261,8 @@ def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, 
         components[p, 5] = -switch_fee * np.float32(flips)
         components[p, 6] = -qv_half * variance_dt
         components[p, 7] = -qv_half * qv
-        h_s = zero
-        h_a = zero
-        if exact:
-            now = np.float32(microstep[p] + J) * dt
-            h_s = _power_sum(history[p, 0], int(counts[p, 0]), now, kernel_rho,
-                             minus_kernel_beta, one)
-            h_a = _power_sum(history[p, 1], int(counts[p, 1]), now, kernel_rho,
-                             minus_kernel_beta, one)
-        else:
-            for k in range(K):
-                h_s += zp[0, k] * weights[k]
-                h_a += zp[1, k] * weights[k]
+        h_s, h_a = _excitation(exact, history[p], counts[p], np.float32(microstep[p] + J) * dt,
+                               kernel_rho, minus_kernel_beta, one, zp, weights)
         keep = keep_human if hp else ai_keep_effort
         intensity[p, 0] = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
         intensity[p, 1] = baseline_a + keep * (h_s * a_as + h_a * a_aa)
@@ -321,7 +316,7 @@ def threads() -> int:
 def _kernel():
     """The interval kernel, compiled (or loaded from numba's cache) on first use: numba is
     imported here, and the helpers the kernel calls are compiled to be inlined into it."""
-    global numba, _uniform, _poisson_count, _power_sum
+    global numba, _uniform, _poisson_count, _power_sum, _excitation
     if not _KERNEL:
         if not available():
             raise ImportError(
@@ -337,6 +332,7 @@ def _kernel():
         _poisson_count = numba.njit(inline="always")(getattr(_poisson_count, "py_func",
                                                              _poisson_count))
         _power_sum = numba.njit(inline="always")(getattr(_power_sum, "py_func", _power_sum))
+        _excitation = numba.njit(inline="always")(getattr(_excitation, "py_func", _excitation))
         _KERNEL.append(numba.njit(parallel=True, cache=True, fastmath=False)(_interval))
     return _KERNEL[0]
 
