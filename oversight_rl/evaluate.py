@@ -72,7 +72,8 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     evaluator.check_policy(policy)  # a policy that does not fit is refused before the start
     announce(run_dir, f"evaluate {policy!r}")
     start = time.perf_counter()
-    summary = evaluator.summarise(evaluator.run(policy))
+    records = evaluator.run(policy)
+    summary = evaluator.summarise(records)
     wall = time.perf_counter() - start
     if network:
         table = format_network_table({f"{policy!r} / {s}": v for s, v in summary.items()})
@@ -88,7 +89,8 @@ def evaluate(cfg: DictConfig, run_dir: Path) -> dict:
     # "method" labels the run in a comparison (python -m oversight_rl.compare)
     finish(run_dir, summary, settings.max_invalid_fraction, table, seed=settings.seed,
            method=policy.label,
-           configuration=configuration_label(spec.params), wall_time_s=wall, **extra)
+           configuration=configuration_label(spec.params), wall_time_s=wall,
+           paths=records if settings.save_paths else None, **extra)
     return summary
 
 

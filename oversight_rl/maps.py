@@ -175,7 +175,8 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
     finish(run_dir, summary, settings.max_invalid_fraction, f"{body}\n\n{table}",
            seed=settings.seed, method=found[0].name,
            configuration=configuration_label(spec.params), wall_time_s=wall,
-           title=f"Delegation maps: {' beside '.join(m.name for m in found)}")
+           title=f"Delegation maps: {' beside '.join(m.name for m in found)}",
+           paths=records if settings.save_paths else None)
     return summary
 
 

@@ -127,7 +127,8 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     final = evaluator(int(cfg.eval.paths), int(cfg.eval.seed))
     final.progress = bool(cfg.eval.progress)
     eval_start = time.perf_counter()
-    summary = final.summarise(final.run(policy))
+    records = final.run(policy)
+    summary = final.summarise(records)
     eval_seconds = time.perf_counter() - eval_start
     predicted = start_values(hjb, values, starts)
     wall = time.perf_counter() - wall_start
@@ -165,7 +166,8 @@ def solve(cfg: DictConfig, run_dir: Path) -> dict:
     # "method" labels the run in the training report's comparison (train report.compare=[...])
     finish(run_dir, summary, eval_settings.max_invalid_fraction, table, seed=int(cfg.eval.seed),
            method=label, configuration=configuration_label(params), wall_time_s=wall,
-           train_seed=scfg.seed, benchmark=bench.name)
+           train_seed=scfg.seed, benchmark=bench.name,
+           paths=records if eval_settings.save_paths else None)
     return report
 
 

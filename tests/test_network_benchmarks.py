@@ -128,7 +128,9 @@ def test_allocate_never_requests_more_take_overs_than_free_supervisors():
 
 def test_index_policy_of_one_agent_is_the_oracle(recommender, oracle):
     """N = 1, m = 1, threshold 0: the index rule is the oracle's switching rule, so the
-    committed controls equal the oracle's on the same observations, bit for bit."""
+    committed controls equal the oracle's on the same observations wherever they are used (the
+    Human controls of an agent that stays under the AI are not computed: zero), to float32
+    rounding (the index evaluates its networks on other batches)."""
     spec = EnvSpec(recommender=recommender)
     single = make_env(spec, 8, "split", seed=4)
     net = make_network_env(EnvSpec(recommender=recommender, network=Network(agents=1)), 8,
@@ -138,7 +140,11 @@ def test_index_policy_of_one_agent_is_the_oracle(recommender, oracle):
     td_s, td_n = single.reset(), net.reset()
     for _ in range(3):
         td_s, td_n = oracle(td_s), policy(td_n)
-        assert torch.equal(td_n[GROUP, "action"][:, 0], td_s["action"])
+        mine, want = td_n[GROUP, "action"][:, 0], td_s["action"]
+        used = (td_s["regime"].squeeze(-1) == HUMAN) | (want[:, 2] > 0)
+        torch.testing.assert_close(mine[:, 2], want[:, 2], rtol=1e-6, atol=1e-6)
+        torch.testing.assert_close(mine[used], want[used], rtol=1e-6, atol=1e-6)
+        assert bool(used.any()) and bool((mine[~used, :2] == 0).all())
         td_s, td_n = single.step_mdp(single.step(td_s)), net.step_mdp(net.step(td_n))
     assert bool((td_s["regime"] == HUMAN).any())
 
@@ -146,10 +152,11 @@ def test_index_policy_of_one_agent_is_the_oracle(recommender, oracle):
 def test_index_priority_is_the_oracle_advantage_less_the_threshold(recommender, oracle):
     net = Network(agents=3)
     td = _network_td(recommender, net, steps=2)
-    base, _ = IndexPolicy(oracle).priority(td[GROUP])
-    shifted, _ = IndexPolicy(oracle, threshold=0.5).priority(td[GROUP])
+    base = IndexPolicy(oracle).priority(td[GROUP])
+    shifted = IndexPolicy(oracle, threshold=0.5).priority(td[GROUP])
     loc = oracle.human_local(oracle.points(td[GROUP].reshape(-1)))
-    assert torch.equal(base, (loc.value - loc.value_other).view(6, 3))
+    torch.testing.assert_close(base, (loc.value - loc.value_other).view(6, 3), rtol=1e-6,
+                               atol=1e-6)
     assert torch.allclose(shifted, base - 0.5)
 
 
@@ -181,12 +188,19 @@ def test_index_of_agents_with_their_own_oracles(recommender, oracle):
     policy = IndexPolicy([oracle, risky, oracle])
     policy.check_network(net, ModelParams())
     assert policy.prices == [0.0, 0.0, 0.0]
-    priority, human = policy.priority(td[GROUP])
+    priority = policy.priority(td[GROUP])
+    needed = torch.ones(6, 3, dtype=torch.bool)
+    needed[::2, 0] = False
+    human = policy.human_controls(td[GROUP], needed)
     for i, own in enumerate([oracle, risky, oracle]):
         loc = own.human_local(own.points(td[GROUP][:, i]))
-        assert torch.equal(priority[:, i], loc.value - loc.value_other)
+        torch.testing.assert_close(priority[:, i], loc.value - loc.value_other, rtol=1e-6,
+                                   atol=1e-6)
         controls = own.hjb.greedy_controls(HUMAN, loc)
-        assert torch.equal(human[:, i], torch.stack([controls.action, controls.effort], -1))
+        want = torch.stack([controls.action, controls.effort], -1)
+        torch.testing.assert_close(human[:, i][needed[:, i]], want[needed[:, i]], rtol=1e-6,
+                                   atol=1e-6)
+    assert bool((human[::2, 0] == 0).all())
     loc = oracle.human_local(oracle.points(td[GROUP][:, 1]))
     assert not torch.allclose(priority[:, 1], loc.value - loc.value_other)
     out = policy(td.clone())
@@ -292,6 +306,18 @@ def test_lagrangian_bound_by_definition():
         assert mc["monte_carlo"] == pytest.approx(
             humans * files[0]["value"]["human_start"]["mean"]
             + (3 - humans) * files[0]["value"]["ai_start"]["mean"])
+    # agents of different parameters: one oracle per agent, each at its own start state
+    exc = json.loads((ORACLE_EXC15 / "benchmark.json").read_text())
+    het = lagrangian_bound([[ORACLE, ORACLE_EXC15, ORACLE]],
+                           Network(agents=3, excitation_scale=[1, 1.5, 1]), ModelParams())
+    value = files[0]["network_value"]
+    assert het["human_start"]["estimate"] == pytest.approx(
+        value["human_start"] + exc["network_value"]["ai_start"] + value["ai_start"], abs=1e-4)
+    assert het["ai_start"]["prices"][0]["monte_carlo"] == pytest.approx(
+        2 * files[0]["value"]["ai_start"]["mean"] + exc["value"]["ai_start"]["mean"])
+    with pytest.raises(ValueError, match=r"agent 1's: excitation_scale=1.5 \(oracle: 1.0\)"):
+        lagrangian_bound([[ORACLE, ORACLE, ORACLE]],
+                         Network(agents=3, excitation_scale=[1, 1.5, 1]), ModelParams())
     with pytest.raises(ValueError, match=r"^coupling=0.1: the Lagrangian bound holds for "):
         lagrangian_bound([ORACLE], Network(agents=2, coupling=0.1), ModelParams())
     with pytest.raises(ValueError, match="different prices"):

@@ -20,20 +20,22 @@ from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import STARTS
 
 
-def lagrangian_bound(oracles: Sequence[str | Path], network: Network,
+def lagrangian_bound(oracles: Sequence[str | Path | Sequence[str | Path]], network: Network,
                      params: ModelParams) -> dict[str, dict]:
     """The bound estimate for each start (``ai_start``: every agent AI; ``human_start``: the
     first ``m`` agents Human).
 
     Args:
-        oracles: solve folders of ``benchmark=oracle``, one per price (each agent's parameters
-            but for ``human_cost_scale``, which sets the price).
-        network: an uncoupled network whose agents share one price per oracle.
+        oracles: one entry per price: a solve folder of ``benchmark=oracle`` for every agent
+            (each agent's parameters but for ``human_cost_scale``, which sets the price), or a
+            list of one such folder per agent (agents of different parameters, one price).
+        network: an uncoupled network whose agents share the price of each entry.
         params: the base parameters.
 
     Returns:
         ``{start: {"estimate", "lambda", "prices": [{"lambda", "oracle", "dgm", "monte_carlo",
-        "mc_ci_low", "mc_ci_high"}, ...]}}``: ``dgm`` is ``sum_i V^i_lambda + lambda m T`` with
+        "mc_ci_low", "mc_ci_high"}, ...]}}`` (``oracle``: the entry, a folder or the list):
+        ``dgm`` is ``sum_i V^i_lambda + lambda m T`` with
         the networks' values at the start state, ``monte_carlo`` the same with the oracle's
         Monte Carlo values (its ``benchmark.json``; the interval adds the agents' standard
         errors, a conservative width); ``estimate`` is the smallest ``dgm``.
@@ -49,29 +51,29 @@ def lagrangian_bound(oracles: Sequence[str | Path], network: Network,
         raise ValueError("oracles is empty; allowed: one or more solve folders of "
                          "benchmark=oracle")
     m, n_agents, horizon = network.supervisors, network.agents, params.horizon
-    humans = {"ai_start": 0, "human_start": m}
     rows = {start: [] for start in STARTS}
-    for folder in oracles:
-        hjb, values, spec, _ = load_solved(folder)
-        if spec.benchmark != "oracle":
-            raise ValueError(f"oracles: {folder} holds the {spec.benchmark} benchmark; allowed: "
-                             "solve folders of benchmark=oracle")
-        prices = oracle_prices(hjb.params, network, params)
+    solved = {}
+    for entry in oracles:
+        folders = [entry] * n_agents if isinstance(entry, (str, Path)) else list(entry)
+        for folder in folders:
+            if str(folder) not in solved:
+                solved[str(folder)] = _solved(folder)
+        mine = [solved[str(f)] for f in folders]
+        prices = oracle_prices([s[0] for s in mine], network, params)
         if max(prices) - min(prices) > 1e-12:
-            raise ValueError(f"oracles: {folder} gives the agents different prices {prices}; "
+            raise ValueError(f"oracles: {entry} gives the agents different prices {prices}; "
                              "allowed: agents of one human cost")
-        price = prices[0]
-        dgm = start_values(hjb, values, list(STARTS))
-        mc = json.loads((Path(folder) / "benchmark.json").read_text())["value"]
-        for start, h in humans.items():
-            ai = n_agents - h
-            shift = price * m * horizon
-            mean = h * mc["human_start"]["mean"] + ai * mc["ai_start"]["mean"] + shift
-            se = h * mc["human_start"]["se"] + ai * mc["ai_start"]["se"]
+        shift = prices[0] * m * horizon
+        for start in STARTS:  # the first m agents start Human at the supervised start
+            own = ["human_start" if start == "human_start" and i < m else "ai_start"
+                   for i in range(n_agents)]
+            dgm = sum(s[1][o] for s, o in zip(mine, own, strict=True)) + shift
+            mean = sum(s[2][o]["mean"] for s, o in zip(mine, own, strict=True)) + shift
+            se = sum(s[2][o]["se"] for s, o in zip(mine, own, strict=True))
             rows[start].append({
-                "lambda": price,
-                "oracle": str(folder),
-                "dgm": h * dgm["human_start"] + ai * dgm["ai_start"] + shift,
+                "lambda": prices[0],
+                "oracle": str(entry) if isinstance(entry, (str, Path)) else [str(f) for f in entry],
+                "dgm": dgm,
                 "monte_carlo": mean,
                 "mc_ci_low": mean - Z90 * se,
                 "mc_ci_high": mean + Z90 * se,
@@ -81,3 +83,13 @@ def lagrangian_bound(oracles: Sequence[str | Path], network: Network,
         best = min(prices, key=lambda r: r["dgm"])
         out[start] = {"estimate": best["dgm"], "lambda": best["lambda"], "prices": prices}
     return out
+
+
+def _solved(folder: str | Path) -> tuple[ModelParams, dict[str, float], dict[str, dict]]:
+    """An oracle solve's parameters, its networks' start values and its Monte Carlo values."""
+    hjb, values, spec, _ = load_solved(folder)
+    if spec.benchmark != "oracle":
+        raise ValueError(f"oracles: {folder} holds the {spec.benchmark} benchmark; allowed: "
+                         "solve folders of benchmark=oracle")
+    mc = json.loads((Path(folder) / "benchmark.json").read_text())["value"]
+    return hjb.params, start_values(hjb, values, list(STARTS)), mc

@@ -26,7 +26,7 @@ from oversight_rl.dgm.checkpoint import load_policy
 from oversight_rl.dgm.greedy import GreedyHJBPolicy
 from oversight_rl.envs.network import GROUP
 from oversight_rl.envs.policy import Policy
-from oversight_rl.evaluation.baselines import StaticAssignmentPolicy
+from oversight_rl.evaluation.baselines import StaticAssignmentPolicy, human_controls_where
 from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
@@ -102,6 +102,14 @@ def oracle_prices(solved: ModelParams | Sequence[ModelParams], network: Network,
     return prices
 
 
+def _advantage(oracle: GreedyHJBPolicy, rows: TensorDictBase) -> torch.Tensor:
+    """``V_Human - V_AI`` of ``oracle`` at the agents' ``rows`` (the values alone: no
+    derivatives)."""
+    inputs = oracle.hjb.inputs(oracle.points(rows))
+    with torch.no_grad():
+        return oracle.values[HUMAN](inputs) - oracle.values[AI](inputs)
+
+
 class OracleHumanControls:
     """The oracle's greedy Human ``(a, e)`` ``[rows, 2]`` at the agents' rows of a network."""
 
@@ -138,6 +146,7 @@ class IndexPolicy(Policy):
                              "folder of benchmark=oracle")
         check_range("policy.threshold", threshold, 0.0)
         self.oracles, self.threshold, self.name = oracles, float(threshold), name
+        self._controls = [OracleHumanControls(o) for o in oracles]
         self.prices: list[float] | None = None
 
     def _per_agent(self, agents: int) -> list[GreedyHJBPolicy]:
@@ -148,34 +157,42 @@ class IndexPolicy(Policy):
         solved = [o.hjb.params for o in self.oracles]
         self.prices = oracle_prices(solved[0] if len(solved) == 1 else solved, network, params)
 
-    def priority(self, agents: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
-        """Every agent's priority ``[n, N]`` and the oracle's Human ``(a, e)`` ``[n, N, 2]``."""
+    def priority(self, agents: TensorDictBase) -> torch.Tensor:
+        """Every agent's priority ``[n, N]``: its oracle's ``V_Human - V_AI`` less the
+        threshold."""
         shape = agents.batch_size
         if len(self.oracles) == 1:  # one oracle: every agent's rows at once
-            return self._priority(self.oracles[0], agents.reshape(-1), shape)
-        columns = [self._priority(o, agents[:, i], shape[:1])
-                   for i, o in enumerate(self._per_agent(shape[1]))]
-        return (torch.stack([c[0] for c in columns], 1), torch.stack([c[1] for c in columns], 1))
+            return _advantage(self.oracles[0], agents.reshape(-1)).reshape(shape) - self.threshold
+        columns = [_advantage(o, agents[:, i]) for i, o in enumerate(self._per_agent(shape[1]))]
+        return torch.stack(columns, 1) - self.threshold
 
-    def _priority(self, oracle: GreedyHJBPolicy, rows: TensorDictBase, shape: torch.Size
-                  ) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = oracle.human_local(oracle.points(rows))
-        human = oracle.hjb.greedy_controls(HUMAN, loc)
-        priority = (loc.value - loc.value_other).reshape(shape) - self.threshold
-        return priority, torch.stack([human.action, human.effort], -1).reshape(*shape, 2)
+    def human_controls(self, agents: TensorDictBase, needed: torch.Tensor) -> torch.Tensor:
+        """The oracles' greedy Human ``(a, e)`` ``[n, N, 2]`` where ``needed`` (the Human agents
+        and those asking to take over), zero elsewhere (:func:`human_controls_where`)."""
+        dtype = agents.get("quality").dtype
+        if len(self.oracles) == 1:
+            return human_controls_where(needed, agents, self._controls[0], dtype)
+        columns = [human_controls_where(needed[:, i], agents[:, i], controls, dtype)
+                   for i, controls in enumerate(self._per_agent_controls(needed.shape[1]))]
+        return torch.stack(columns, 1)
+
+    def _per_agent_controls(self, agents: int) -> list[OracleHumanControls]:
+        return self._controls * agents if len(self._controls) == 1 else self._controls
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         agents = tensordict.get(GROUP)
-        priority, human = self.priority(agents)
+        priority = self.priority(agents)
+        regime = agents.get("regime").squeeze(-1)
         params = [o.hjb.params for o in self._per_agent(agents.batch_size[1])]
 
         def per_agent(name: str) -> torch.Tensor:
             return priority.new_tensor([getattr(p, name) for p in params])
 
-        nu = allocate(priority, agents.get("regime").squeeze(-1),
+        nu = allocate(priority, regime,
                       tensordict.get("free_supervisors").squeeze(-1).round().long(),
                       per_agent("switch_fee_scaled"), per_agent("switch_rate_cost"),
                       per_agent("switch_rate_max"))
+        human = self.human_controls(agents, (regime == HUMAN) | (nu > 0))
         action = torch.cat([human, nu[..., None]], -1)
         return tensordict.set((GROUP, "action"), action.to(agents.get("quality").dtype))
 

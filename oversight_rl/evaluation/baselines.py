@@ -98,6 +98,17 @@ def riskiest_agents(network: Network) -> list[int]:
 HumanControls = Callable[[TensorDictBase], torch.Tensor]  # agents' rows -> (a, e) [rows, 2]
 
 
+def human_controls_where(needed: torch.Tensor, agents: TensorDictBase,
+                         controls: HumanControls, dtype: torch.dtype) -> torch.Tensor:
+    """``controls`` ``[n, N, 2]`` at the agents' rows that use them (``needed`` ``[n, N]``: the
+    Human agents and those asking to take over), zero at the others (an agent that stays under
+    the AI for the interval never uses its Human controls)."""
+    out = torch.zeros(*needed.shape, 2, dtype=dtype, device=needed.device)
+    if bool(needed.any()):
+        out[needed] = controls(agents[needed]).to(dtype)
+    return out
+
+
 class StaticAssignmentPolicy(Policy):
     """The static assignment of a network: the ``m`` supervisors stay on the riskiest agents
     (:func:`riskiest_agents`), pure Human there, pure AI elsewhere.
@@ -105,7 +116,8 @@ class StaticAssignmentPolicy(Policy):
     An agent outside its assigned regime (a start that supervises other agents, or every
     agent under the AI) switches at the largest intensity ``switch_rate_max`` until it is in
     it; then ``nu = 0``. The Human controls ``(a, e)`` are ``action`` and ``effort``, or
-    ``human_controls`` of the agents' rows (the oracle's, :func:`oversight_rl.dgm.index.static`).
+    ``human_controls`` of the agents' rows (the oracle's, :func:`oversight_rl.dgm.index.static`),
+    computed at the rows that use them only (:func:`human_controls_where`).
 
     Examples:
         >>> policy = StaticAssignmentPolicy()
@@ -148,7 +160,8 @@ class StaticAssignmentPolicy(Policy):
             a, e, _ = self.constant.controls
             human = torch.tensor([a, e], dtype=nu.dtype, device=nu.device).expand(*nu.shape, 2)
         else:
-            human = self.human_controls(agents.reshape(-1)).reshape(*nu.shape, 2).to(nu.dtype)
+            human = human_controls_where((regime == HUMAN) | (nu > 0), agents,
+                                         self.human_controls, nu.dtype)
         return tensordict.set((GROUP, "action"), torch.cat([human, nu[..., None]], -1))
 
     def __repr__(self) -> str:

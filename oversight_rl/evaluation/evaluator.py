@@ -31,8 +31,9 @@ from oversight_rl.physics.regimes import AI, HUMAN, STARTS
 
 @dataclass
 class EvalConfig:
-    """The ``eval`` config group: paths per initial regime, the common-noise seed, the starts
-    and the fraction of invalid paths a valid run may have (none by default)."""
+    """The ``eval`` config group: paths per initial regime, the common-noise seed, the starts,
+    the fraction of invalid paths a valid run may have (none by default) and whether the run
+    folder gets every path's objective (``paths.csv``, :mod:`oversight_rl.evaluation.paths`)."""
 
     paths: int = 4096
     seed: int = 2024
@@ -41,6 +42,8 @@ class EvalConfig:
     # fraction of invalid paths (broken simulator bounds, over all starts) a run may have and
     # still count as valid; above it the run is marked invalid and its entry point exits 1
     max_invalid_fraction: float = 0.0
+    # write every path's objective (paths.csv) for paired contrasts between runs
+    save_paths: bool = False
 
     def __post_init__(self) -> None:
         check_range("eval.paths", self.paths, 2, integer=True)

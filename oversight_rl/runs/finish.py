@@ -1,12 +1,13 @@
 """The end every command shares: ``summary.json`` (status and what ran first), ``table.md``
-(its status line under an optional title), ``run_info.json`` (finished), then exit 1 if the run
-is invalid."""
+(its status line under an optional title), ``run_info.json`` (finished), ``paths.csv`` when asked
+(``eval.save_paths``), then exit 1 if the run is invalid."""
 
 from __future__ import annotations
 
 import logging
 from pathlib import Path
 
+from oversight_rl.evaluation.paths import write_paths
 from oversight_rl.evaluation.summary import fail_if_invalid, status_line, write_summary
 from oversight_rl.runs.record import RunRecord, git_commit
 
@@ -23,6 +24,7 @@ def finish(
     method: str,
     configuration: str,
     title: str | None = None,
+    paths: dict[str, dict] | None = None,
     **info,
 ) -> dict:
     """Write the run's results and its record; returns the run's status.
@@ -36,11 +38,14 @@ def finish(
         method: what ran (``Hawkes-PPO``, ``Oracle``, ``PureAIPolicy()``).
         configuration: the sensitivity configuration of its parameters.
         title: the first line of ``table.md``, if any.
+        paths: the evaluator's records, to write as ``paths.csv`` (``eval.save_paths``).
         info: further fields of ``run_info.json`` (``wall_time_s`` is logged).
 
     Raises:
         InvalidRunError: for an invalid run, once everything is written.
     """
+    if paths is not None:
+        write_paths(run_dir, paths, seed)
     status = write_summary(run_dir, summary, max_invalid_fraction, method=method,
                            configuration=configuration, commit=git_commit())
     head = [title, ""] if title else []

@@ -33,6 +33,7 @@ class FinalReport:
     summary: dict[str, dict]
     title: str
     table: str
+    records: dict[str, dict]
 
 
 def benchmark_policy(name: str):
@@ -135,4 +136,4 @@ def final_report(
         policy.name, settings.eval.paths, settings.eval.seed, report.method_table(results),
     )
     title = f"# {policy.name}: {state.transitions:,} transitions, seed {settings.seed}"
-    return FinalReport(policy.name, summary, title, "\n".join(lines))
+    return FinalReport(policy.name, summary, title, "\n".join(lines), records)

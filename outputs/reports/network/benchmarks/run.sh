@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# The network benchmarks of this folder's README: every policy on the same 1,024 common-noise
-# paths per start (eval.seed 2024), N in {2, 4, 8}, m = 1, c in {0, 0.5 / (N - 1)}.
+# The network benchmarks of this folder's README: every policy on the same 4,096 common-noise
+# paths per start (eval.seed 2024; every path's objective in paths.csv, not committed), N in {2, 4, 8}, m = 1, c in {0, 0.5 / (N - 1)}.
 # Run from the repository root: bash outputs/reports/network/benchmarks/run.sh
 set -euo pipefail
 set -f  # the oracle lists ([a,b]) are words, not patterns
 out=outputs/reports/network/benchmarks/runs
-paths=${PATHS:-1024}
+paths=${PATHS:-4096}
 python=${PYTHON:-.venv/bin/python}
 for agents in ${AGENTS:-2 4 8}; do
   for coupling in 0 $($python -c "print(0.5 / ($agents - 1))"); do
@@ -21,8 +21,8 @@ for agents in ${AGENTS:-2 4 8}; do
       [ -f "$dir/summary.json" ] && continue
       start=$(date +%s)
       $python -m oversight_rl.evaluate env=network env.agents=$agents env.supervisors=1 \
-        env.coupling=$coupling policy=$policy eval.paths=$paths eval.progress=false threads=1 \
-        hydra.run.dir=$dir > /dev/null 2>&1 || { echo "FAILED $config $name"; continue; }
+        env.coupling=$coupling policy=$policy eval.paths=$paths eval.save_paths=true eval.progress=false \
+        threads=1 hydra.run.dir=$dir > /dev/null 2>&1 || { echo "FAILED $config $name"; continue; }
       echo "$config $name $(( $(date +%s) - start )) s"
     done
   done
@@ -39,7 +39,7 @@ for policy in pure_ai static "index policy.oracle=[$base,$base,$base,$risky]"; d
   start=$(date +%s)
   $python -m oversight_rl.evaluate env=network env.agents=4 env.supervisors=1 env.coupling=0 \
     'env.agent_scales.excitation_scale=[1,1,1,1.5]' policy=$policy eval.paths=$paths \
-    eval.progress=false threads=1 hydra.run.dir=$dir > /dev/null 2>&1 || {
+    eval.save_paths=true eval.progress=false threads=1 hydra.run.dir=$dir > /dev/null 2>&1 || {
       echo "FAILED $config $name"; continue; }
   echo "$config $name $(( $(date +%s) - start )) s"
 done
