@@ -21,8 +21,9 @@ for agents in ${AGENTS:-2 4 8}; do
       [ -f "$dir/summary.json" ] && continue
       start=$(date +%s)
       $python -m oversight_rl.evaluate env=network env.agents=$agents env.supervisors=1 \
-        env.coupling=$coupling policy=$policy eval.paths=$paths eval.save_paths=true eval.progress=false \
-        threads=1 hydra.run.dir=$dir > /dev/null 2>&1 || { echo "FAILED $config $name"; continue; }
+        env.coupling=$coupling policy=$policy eval.paths=$paths eval.save_paths=true \
+        eval.progress=false threads=1 hydra.run.dir=$dir > /dev/null 2>&1 || {
+          echo "FAILED $config $name"; continue; }
       echo "$config $name $(( $(date +%s) - start )) s"
     done
   done

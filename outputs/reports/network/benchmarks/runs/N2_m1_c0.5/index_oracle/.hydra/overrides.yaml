@@ -1,9 +1,0 @@
-- env=network
-- env.agents=2
-- env.supervisors=1
-- env.coupling=0.5
-- policy=index
-- policy.oracle=outputs/reports/oracle
-- eval.paths=1024
-- eval.progress=false
-- threads=1

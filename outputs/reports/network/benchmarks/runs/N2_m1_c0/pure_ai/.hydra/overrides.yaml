@@ -1,8 +1,0 @@
-- env=network
-- env.agents=2
-- env.supervisors=1
-- env.coupling=0
-- policy=pure_ai
-- eval.paths=1024
-- eval.progress=false
-- threads=1

@@ -1,8 +1,0 @@
-- env=network
-- env.agents=4
-- env.supervisors=1
-- env.coupling=0.16666666666666666
-- policy=static
-- eval.paths=1024
-- eval.progress=false
-- threads=1

@@ -1,9 +1,0 @@
-- env=network
-- env.agents=4
-- env.supervisors=1
-- env.coupling=0
-- policy=static
-- policy.oracle=outputs/reports/oracle
-- eval.paths=1024
-- eval.progress=false
-- threads=1

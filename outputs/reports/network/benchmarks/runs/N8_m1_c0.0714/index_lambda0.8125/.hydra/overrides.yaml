@@ -1,9 +1,0 @@
-- env=network
-- env.agents=8
-- env.supervisors=1
-- env.coupling=0.07142857142857142
-- policy=index
-- policy.oracle=outputs/reports/maps/oracles/human_cost_1.25
-- eval.paths=1024
-- eval.progress=false
-- threads=1

@@ -1,9 +1,0 @@
-- env=network
-- env.agents=8
-- env.supervisors=1
-- env.coupling=0
-- policy=index
-- policy.oracle=outputs/reports/network/oracles/human_cost_1.5
-- eval.paths=1024
-- eval.progress=false
-- threads=1
