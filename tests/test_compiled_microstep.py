@@ -9,9 +9,10 @@ import pytest
 import torch
 
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
-from oversight_rl.evaluation.baselines import PureAIPolicy
-from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.baselines import PureAIPolicy, StaticAssignmentPolicy
+from oversight_rl.evaluation.evaluator import Evaluator, NetworkEvaluator
 from oversight_rl.physics import compiled
+from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.recommender import NominalRecommender
 from oversight_rl.physics.simulator import Simulator
@@ -71,6 +72,39 @@ def test_compiled_interval_matches_the_eager_reference_over_an_episode(recommend
     assert sum(o.switches.sum() for o in eager[1]) > 1000
 
 
+@pytest.mark.parametrize(("seed", "kernel", "graph"), [
+    (0, "mixture", "complete"), (5, "power_law", "ring"), (7, "mixture", [[0, 1, 0, 0],
+                                                                          [0, 0, 1, 1],
+                                                                          [1, 0, 0, 0],
+                                                                          [0, 0, 1, 0]])])
+def test_compiled_network_interval_matches_the_eager_reference(recommender, seed, kernel, graph):
+    """Four heterogeneous agents, two supervisors, contagion over a graph (an asymmetric one
+    too: G_ij, not G_ji), 128 paths under random controls for an episode: the same discrete
+    events (regimes, counts, reports, switches, refused take-overs) and the rest to rounding."""
+    params = ModelParams(kernel=kernel)
+    net = Network(agents=4, supervisors=2, coupling=0.15, graph=graph,
+                  excitation_scale=[1.0, 1.3, 0.8, 1.1], human_cost_scale=[1.0, 1.2, 1.0, 0.9],
+                  switch_fee_scale=[1.0, 0.5, 2.0, 1.0], mu_scale=[1.0, 1.0, 1.2, 0.9])
+    n = 128
+    regime = torch.ones(n, 4, dtype=torch.long)
+    regime[1::2, 1:3] = 0  # odd paths start with agents 1 and 2 supervised
+    actions = _actions(n * 4, params.decisions_per_episode, seed)
+    runs = []
+    for microstep in ("eager", "compiled"):
+        sim = Simulator(params, recommender, microstep=microstep, network=net)
+        state = sim.initial_state(torch.arange(n), regime, seed=seed)
+        states, outcomes = [], []
+        for action in actions:
+            state, outcome = sim.advance(state, action)
+            states.append(state)
+            outcomes.append(outcome)
+        runs.append((states, outcomes))
+    _compare(*runs, atol=1e-4)
+    refused = [torch.stack([o.refused for o in run[1]]) for run in runs]
+    assert torch.equal(refused[0], refused[1]) and refused[0].sum() > 100
+    assert runs[0][0][-1].counts.sum() > 1000
+
+
 @pytest.mark.parametrize("kernel", [{}, {"kernel": "power_law", "history_capacity": 3}])
 def test_compiled_interval_flags_the_same_invalid_paths(recommender, kernel):
     """An explosive excitation and a one-slot report (and for the power law a three-incident
@@ -99,6 +133,24 @@ def test_evaluation_with_the_compiled_interval_agrees(recommender):
     eager, fast = records["eager"]["ai_start"], records["compiled"]["ai_start"]
     assert torch.equal(eager["incidents"], fast["incidents"])
     torch.testing.assert_close(fast["objective"], eager["objective"], atol=1e-3, rtol=0)
+
+
+def test_network_evaluation_with_the_compiled_interval_agrees(recommender):
+    """The network evaluator (3 agents, one supervisor, c = 0.1) under the static assignment,
+    whose supervised start meets refused take-overs: the same incidents and refusals per path
+    and agent, objectives to rounding."""
+    net = Network(agents=3, coupling=0.1, excitation_scale=[1.0, 1.0, 1.3])
+    records = {}
+    for microstep in ("eager", "compiled"):
+        spec = EnvSpec(recommender=recommender, microstep=microstep, network=net)
+        records[microstep] = NetworkEvaluator(spec, paths=64, seed=3, progress=False).run(
+            StaticAssignmentPolicy())
+    for start in ("ai_start", "human_start"):
+        eager, fast = records["eager"][start], records["compiled"][start]
+        assert torch.equal(eager["incidents"], fast["incidents"])
+        assert torch.equal(eager["refused"], fast["refused"])
+        torch.testing.assert_close(fast["objective"], eager["objective"], atol=1e-3, rtol=0)
+    assert records["eager"]["human_start"]["refused"].sum() > 10
 
 
 def test_bad_microstep_settings_fail_clearly(recommender, monkeypatch):

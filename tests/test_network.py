@@ -308,8 +308,6 @@ def test_bad_env_settings_name_the_env_setting():
         EnvConfig(agents=2, agent_scales=AgentScales(switch_fee_scale=[1, 2, 3]))
     with pytest.raises(ValueError, match=r"^env\.coupling=0.6: the network's branching ratio"):
         EnvConfig(agents=3, coupling=0.6)
-    with pytest.raises(ValueError, match=r"env\.microstep='compiled' simulates one agent"):
-        EnvConfig(agents=2, microstep="compiled")
 
 
 def test_bad_starts_and_calls(recommender):
@@ -324,8 +322,6 @@ def test_bad_starts_and_calls(recommender):
     sim = Simulator(ModelParams(), recommender, network=net)
     with pytest.raises(ValueError, match=r"puts 2 agents .* at most supervisors=1"):
         sim.initial_state(torch.arange(1), torch.tensor([[0, 0, 1]]), seed=0)
-    with pytest.raises(ValueError, match=r"microstep='compiled' simulates one agent"):
-        Simulator(ModelParams(), recommender, microstep="compiled", network=net)
     with pytest.raises(ValueError, match=r"make_env builds the single-agent env; "
                                          r"env.agents=3 is a network"):
         make_env(EnvSpec(recommender=recommender, network=net), 2, "ai")

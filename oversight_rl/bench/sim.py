@@ -494,8 +494,6 @@ def bench_sim(args: argparse.Namespace) -> dict:
     for n in args.batch:
         for microstep in args.microstep:
             for agents in sorted({1, args.agents}):
-                if agents > 1 and microstep != "eager":
-                    continue  # the compiled interval simulates one agent
                 setup = _Setup(params, recommender, n, dtype, args.seed, microstep, agents)
                 for layer in LAYERS:
                     rows.append(measure(setup, layer, args.decisions, args.repeats,

@@ -76,11 +76,7 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         torch_dtype(self.dtype)
-        if self.network().agents > 1 and self.microstep == "compiled":
-            raise ValueError(
-                f"env.microstep='compiled' simulates one agent; allowed with "
-                f"env.agents={self.agents}: env.microstep=eager"
-            )
+        self.network()  # the network's settings and its stability, each refused by name
         if self.microstep not in MICROSTEPS:
             raise ValueError(
                 f"env.microstep={self.microstep!r} is not supported; allowed: {list(MICROSTEPS)}"

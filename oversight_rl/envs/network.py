@@ -109,8 +109,7 @@ class NetworkOversightEnv(EnvBase):
         initial_regime: see :func:`network_regimes`; each reset restores it unless the reset
             tensordict carries ``("agents", "initial_regime")``.
         path_ids, seed, dtype, device, recommender, max_reported_incidents, microstep: as for
-            :class:`~oversight_rl.envs.TurbulentOversightEnv` (``microstep="compiled"`` only
-            for one agent).
+            :class:`~oversight_rl.envs.TurbulentOversightEnv`.
 
     Examples:
         >>> env = NetworkOversightEnv(network=Network(agents=3), batch_size=4, seed=0)

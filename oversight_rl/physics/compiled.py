@@ -1,16 +1,17 @@
 """One decision interval as a compiled per-path loop (numba, CPU, float32).
 
 :class:`CompiledInterval` does what :meth:`Simulator._interval_eager
-<oversight_rl.physics.simulator.Simulator>` does, one path at a time with its state in
-registers, the paths spread over the kernel's threads (``prange``; :func:`set_threads`, by
-default as many as torch): the counter-based draws of each microstep and of each incident
-candidate (the same hashes of :mod:`oversight_rl.physics.noise`, so the same uniforms bit for
-bit; a draw that cannot change the outcome, such as the time and mark of a rejected candidate,
-is not computed), the frozen coefficients (with ``kernel="power_law"`` the exact sum over the
-path's stored incidents), the exact OU steps, thinning, the filter jumps, the
-relaxed switches, the counts, the jump quadratic variation, the incident report, the eight
-reward components and the intensity at the interval end. Only the bookkeeping of the new state
-is left to torch, in the code that serves both.
+<oversight_rl.physics.simulator.Simulator>` does, one path at a time (a path of a network with
+its ``N`` agents: their excitations at each microstep's start, each agent's microstep in agent
+order, then the capacity rule on the path's switch candidates), the paths spread over the
+kernel's threads (``prange``; :func:`set_threads`, by default as many as torch): the
+counter-based draws of each microstep and of each incident candidate (the same hashes of
+:mod:`oversight_rl.physics.noise`, so the same uniforms bit for bit; a draw that cannot change
+the outcome, such as the time and mark of a rejected candidate, is not computed), the frozen
+coefficients (with ``kernel="power_law"`` the exact sum over the path's stored incidents), the
+exact OU steps, thinning, the filter jumps, the relaxed switches, the counts, the jump quadratic
+variation, the incident report, the eight reward components and the intensity at the interval
+end. Only the bookkeeping of the new state is left to torch, in the code that serves both.
 
 The two agree to rounding, with the same discrete events on fixed seeds (tested): equivalent
 operations in float32 (the same order where it matters; e.g. the AI cost is summed over the AI
@@ -46,16 +47,15 @@ from oversight_rl.physics.regimes import HUMAN
 
 numba = None  # the module, imported by _kernel() on first use
 
-CONSTANTS = (
-    "baseline_s", "baseline_a", "a_ss", "a_sa", "a_as", "a_aa", "ai_keep_effort",
-    "x_drift_gain", "x_decay", "r_decay", "x_noise", "r_noise", "sigma0", "sigma1", "gamma0",
-    "gamma1", "error_vol_base", "error_vol_gain", "error_vol_half", "action_max", "x_low",
-    "x_high", "inv_dx", "top_cell", "dt", "incident_bound", "switch_bound", "mark_low_s",
-    "mark_low_a", "mark_width_s", "mark_width_a", "jump_rate_s", "jump_rate_a", "two_pi",
-    "uniform_scale", "one", "zero", "half", "minus_two", "running_linear", "running_tanh",
-    "tanh_center", "ai_fixed_cost", "terminal_linear", "terminal_tanh", "human_fixed_cost",
-    "human_action_cost", "human_effort_cost", "switch_rate_cost_half", "interval_length",
-    "switch_fee", "qv_half", "kernel_rho", "minus_kernel_beta",
+CONSTANTS = (  # shared by the agents; the per-agent ones are arrays (CompiledInterval)
+    "ai_keep_effort", "x_drift_gain", "x_decay", "r_decay", "x_noise", "r_noise", "sigma0",
+    "sigma1", "gamma0", "gamma1", "error_vol_base", "error_vol_gain", "error_vol_half",
+    "action_max", "x_low", "x_high", "inv_dx", "top_cell", "dt", "incident_bound",
+    "switch_bound", "mark_low_s", "mark_low_a", "mark_width_s", "mark_width_a", "jump_rate_s",
+    "jump_rate_a", "two_pi", "uniform_scale", "one", "zero", "half", "minus_two",
+    "running_linear", "running_tanh", "tanh_center", "ai_fixed_cost", "terminal_linear",
+    "terminal_tanh", "human_action_cost", "human_effort_cost", "switch_rate_cost_half",
+    "interval_length", "qv_half", "kernel_rho", "minus_kernel_beta",
 )
 _M1, _M2, _MASK = 0x85EBCA6B, 0xC2B2AE35, 0xFFFFFFFF
 
@@ -112,165 +112,200 @@ def _excitation(exact, times, stored, now, rho, minus_beta, one, zp, weights):  
     return h_s, h_a
 
 
-def _interval(c, J, horizon, weights, decay, rates, cells, x, r, rec, human, z, counts,
+def _coupled(h, base, i, agents, coupling, adjacency):  # pragma: no cover (compiled)
+    """Agent ``i``'s excitation with the cross term, ``H^i + c sum_j G_ij H^j`` (``h``: the
+    excitations ``[rows, 2]`` of the path's agents from row ``base``)."""
+    h_s = h[base + i, 0]
+    h_a = h[base + i, 1]
+    if coupling != 0.0:
+        cross_s = coupling * 0.0
+        cross_a = coupling * 0.0
+        for j in range(agents):
+            cross_s += h[base + j, 0] * adjacency[i, j]
+            cross_a += h[base + j, 1] * adjacency[i, j]
+        h_s += coupling * cross_s
+        h_a += coupling * cross_a
+    return h_s, h_a
+
+
+def _interval(c, J, horizon, weights, decay, rates, cells, agents, supervisors, coupling,
+              adjacency, baseline, excitation, human_cost, fee, x, r, rec, human, z, counts,
               history, microstep, keys, a, e, nu, step_table, candidate_table, candidate_cdf,
               switch_cdf, pairs, tails, components, human_time, diffusion_qv, jump_qv, switches,
-              intensity, ages, mask, invalid):  # pragma: no cover (compiled)
-    (baseline_s, baseline_a, a_ss, a_sa, a_as, a_aa, ai_keep_effort, x_drift_gain, x_decay,
-     r_decay, x_noise, r_noise, sigma0, sigma1, gamma0, gamma1, error_vol_base, error_vol_gain,
-     error_vol_half, action_max, x_low, x_high, inv_dx, top_cell, dt, incident_bound,
-     switch_bound, mark_low_s, mark_low_a, mark_width_s, mark_width_a, jump_rate_s, jump_rate_a,
-     two_pi, uniform_scale, one, zero, half, minus_two, running_linear, running_tanh,
-     tanh_center, ai_fixed_cost, terminal_linear, terminal_tanh, human_fixed_cost,
-     human_action_cost, human_effort_cost, switch_rate_cost_half, interval_length, switch_fee,
-     qv_half, kernel_rho, minus_kernel_beta) = c
-    n = x.shape[0]
+              intensity, ages, mask, invalid, refused, work, h, flip):  # pragma: no cover
+    (ai_keep_effort, x_drift_gain, x_decay, r_decay, x_noise, r_noise, sigma0, sigma1, gamma0,
+     gamma1, error_vol_base, error_vol_gain, error_vol_half, action_max, x_low, x_high, inv_dx,
+     top_cell, dt, incident_bound, switch_bound, mark_low_s, mark_low_a, mark_width_s,
+     mark_width_a, jump_rate_s, jump_rate_a, two_pi, uniform_scale, one, zero, half, minus_two,
+     running_linear, running_tanh, tanh_center, ai_fixed_cost, terminal_linear, terminal_tanh,
+     human_action_cost, human_effort_cost, switch_rate_cost_half, interval_length, qv_half,
+     kernel_rho, minus_kernel_beta) = c
     K = weights.shape[0]
     exact = history.shape[2] > 0  # the power law over the stored incidents, not the filters
     history_capacity = history.shape[2]
     capacity = candidate_cdf.shape[0] - 1
     report = ages.shape[2]
-    for p in numba.prange(n):
-        xp, rp, recp, hp = x[p], r[p], rec[p], human[p]
-        zp = z[p].copy()  # [2, K]
-        key = keys[p]
-        human_drift = a[p] * x_drift_gain
-        keep_human = one - e[p]
-        switch_keep = one - nu[p] / switch_bound
-        lam_max = -np.inf
-        bad = False
-        reported_s = 0
-        reported_a = 0
-        flips = 0
-        qv = zero
-        running_sum = zero
-        human_steps = zero
-        ai_cost_sum = zero
-        variance_sum = zero
+    binds = supervisors < agents
+    # work columns: 0 the largest intensity, 1 the jump QV, 2 the running reward, 3 the Human
+    # microsteps, 4 the AI cost, 5 the variance, 6 / 7 the interval's reported incidents
+    for path in numba.prange(x.shape[0] // agents):
+        base = path * agents
+        for row in range(base, base + agents):
+            work[row, 0] = -np.inf
+            for k in range(1, 8):
+                work[row, k] = zero
+            invalid[row] = False
+            switches[row] = zero
+            refused[row] = zero
         for j in range(J):
-            m = microstep[p] + j
-            u_x = _uniform(step_table[m, 0], key, uniform_scale, half)
-            u_r = _uniform(step_table[m, 1], key, uniform_scale, half)
-            u_count_s = _uniform(step_table[m, 2], key, uniform_scale, half)
-            u_count_a = _uniform(step_table[m, 3], key, uniform_scale, half)
-            u_switch = _uniform(step_table[m, 4], key, uniform_scale, half)
-            radius = np.sqrt(minus_two * np.log(u_x))
-            angle = two_pi * u_r
-            w_x = radius * np.cos(angle) * x_noise
-            w_r = radius * np.sin(angle) * r_noise
+            for row in range(base, base + agents):  # every agent's excitation at the start
+                h[row, 0], h[row, 1] = _excitation(
+                    exact, history[row], counts[row], np.float32(microstep[row] + j) * dt,
+                    kernel_rho, minus_kernel_beta, one, z[row], weights)
+            for i in range(agents):
+                row = base + i
+                m = microstep[row] + j
+                key = keys[row]
+                xp, rp, recp, hp = x[row], r[row], rec[row], human[row]
+                u_x = _uniform(step_table[m, 0], key, uniform_scale, half)
+                u_r = _uniform(step_table[m, 1], key, uniform_scale, half)
+                u_count_s = _uniform(step_table[m, 2], key, uniform_scale, half)
+                u_count_a = _uniform(step_table[m, 3], key, uniform_scale, half)
+                u_switch = _uniform(step_table[m, 4], key, uniform_scale, half)
+                radius = np.sqrt(minus_two * np.log(u_x))
+                angle = two_pi * u_r
+                w_x = radius * np.cos(angle) * x_noise
+                w_r = radius * np.sin(angle) * r_noise
 
-            a_hat = min(max(recp, zero), action_max)
-            if hp:
-                alpha_drift, sigma_base, keep = human_drift, a[p], keep_human
-            else:
-                alpha_drift, sigma_base, keep = a_hat * x_drift_gain, a_hat, ai_keep_effort
-            sigma = sigma_base * sigma1 + sigma0
-            h_s, h_a = _excitation(exact, history[p], counts[p], np.float32(m) * dt,
-                                   kernel_rho, minus_kernel_beta, one, zp, weights)
-            lam_s = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
-            lam_a = baseline_a + keep * (h_s * a_as + h_a * a_aa)
-            lam_max = max(lam_max, lam_s, lam_a)
-            big_l = lam_s + lam_a
-            gamma = (big_l / (big_l + one)) * gamma1 + gamma0
-            error_vol = (big_l / (big_l + error_vol_half)) * error_vol_gain + error_vol_base
-            variance = sigma * sigma + gamma * gamma
-            running_sum += running_linear * xp + running_tanh * np.tanh(xp - tanh_center)
-            if hp:
-                human_steps += one
-            else:
-                ai_cost_sum += ai_fixed_cost + a_hat * a_hat
-            variance_sum += variance
-            y_x = alpha_drift + np.sqrt(variance) * w_x + xp * x_decay
-            y_r = rp * r_decay + error_vol * w_r
-            for k in range(K):
-                zp[0, k] *= decay[k]
-                zp[1, k] *= decay[k]
+                a_hat = min(max(recp, zero), action_max)
+                if hp:
+                    alpha_drift, sigma_base, keep = a[row] * x_drift_gain, a[row], one - e[row]
+                else:
+                    alpha_drift, sigma_base, keep = a_hat * x_drift_gain, a_hat, ai_keep_effort
+                sigma = sigma_base * sigma1 + sigma0
+                h_s, h_a = _coupled(h, base, i, agents, coupling, adjacency)
+                lam_s = baseline[i, 0] + keep * (h_s * excitation[i, 0] + h_a * excitation[i, 1])
+                lam_a = baseline[i, 1] + keep * (h_s * excitation[i, 2] + h_a * excitation[i, 3])
+                work[row, 0] = max(work[row, 0], lam_s, lam_a)
+                big_l = lam_s + lam_a
+                gamma = (big_l / (big_l + one)) * gamma1 + gamma0
+                error_vol = (big_l / (big_l + error_vol_half)) * error_vol_gain + error_vol_base
+                variance = sigma * sigma + gamma * gamma
+                work[row, 2] += running_linear * xp + running_tanh * np.tanh(xp - tanh_center)
+                if hp:
+                    work[row, 3] += one
+                else:
+                    work[row, 4] += ai_fixed_cost + a_hat * a_hat
+                work[row, 5] += variance
+                y_x = alpha_drift + np.sqrt(variance) * w_x + xp * x_decay
+                y_r = rp * r_decay + error_vol * w_r
+                for k in range(K):
+                    z[row, 0, k] *= decay[k]
+                    z[row, 1, k] *= decay[k]
 
-            for channel in range(2):
-                u_count = u_count_s if channel == 0 else u_count_a
-                if u_count <= candidate_cdf[0]:
-                    continue
-                drawn = _poisson_count(candidate_cdf, u_count)
-                if drawn > capacity:
-                    bad = True
-                    drawn = capacity
-                lam = lam_s if channel == 0 else lam_a
-                for slot in range(drawn):
-                    row = (m * 2 + channel) * capacity + slot
-                    u_thin = _uniform(candidate_table[row, 1], key, uniform_scale, half)
-                    if not u_thin * incident_bound < lam:
-                        continue  # rejected: its time and mark are never needed
-                    u_time = _uniform(candidate_table[row, 0], key, uniform_scale, half)
-                    u_mark = _uniform(candidate_table[row, 2], key, uniform_scale, half)
-                    age = (one - u_time) * dt
-                    if channel == 0:
-                        mark = mark_low_s + mark_width_s * u_mark
-                        y_x += -mark * np.exp(-jump_rate_s * age)
-                        qv += mark * mark
-                        rank = reported_s
-                        reported_s += 1
-                    else:
-                        mark = mark_low_a + mark_width_a * u_mark
-                        y_r += -mark * np.exp(-jump_rate_a * age)
-                        rank = reported_a
-                        reported_a += 1
-                    for k in range(K):
-                        zp[channel, k] += np.exp(-age * rates[k])
-                    slot = int(counts[p, channel])
-                    if slot < history_capacity:
-                        history[p, channel, slot] = np.float32(m + 1) * dt - age
-                    elif exact:
-                        bad = True
-                    counts[p, channel] += one
-                    if rank < report:
-                        ages[p, channel, rank] = age + np.float32(J - 1 - j) * dt
-                        mask[p, channel, rank] = True
-                    else:
-                        bad = True
+                for channel in range(2):
+                    u_count = u_count_s if channel == 0 else u_count_a
+                    if u_count <= candidate_cdf[0]:
+                        continue
+                    drawn = _poisson_count(candidate_cdf, u_count)
+                    if drawn > capacity:
+                        invalid[row] = True
+                        drawn = capacity
+                    lam = lam_s if channel == 0 else lam_a
+                    for slot in range(drawn):
+                        cell = (m * 2 + channel) * capacity + slot
+                        u_thin = _uniform(candidate_table[cell, 1], key, uniform_scale, half)
+                        if not u_thin * incident_bound < lam:
+                            continue  # rejected: its time and mark are never needed
+                        u_time = _uniform(candidate_table[cell, 0], key, uniform_scale, half)
+                        u_mark = _uniform(candidate_table[cell, 2], key, uniform_scale, half)
+                        age = (one - u_time) * dt
+                        if channel == 0:
+                            mark = mark_low_s + mark_width_s * u_mark
+                            y_x += -mark * np.exp(-jump_rate_s * age)
+                            work[row, 1] += mark * mark
+                        else:
+                            mark = mark_low_a + mark_width_a * u_mark
+                            y_r += -mark * np.exp(-jump_rate_a * age)
+                        rank = int(work[row, 6 + channel])
+                        work[row, 6 + channel] += one
+                        for k in range(K):
+                            z[row, channel, k] += np.exp(-age * rates[k])
+                        stored = int(counts[row, channel])
+                        if stored < history_capacity:
+                            history[row, channel, stored] = np.float32(m + 1) * dt - age
+                        elif exact:
+                            invalid[row] = True
+                        counts[row, channel] += one
+                        if rank < report:
+                            ages[row, channel, rank] = age + np.float32(J - 1 - j) * dt
+                            mask[row, channel, rank] = True
+                        else:
+                            invalid[row] = True
 
-            if u_switch > switch_cdf[0]:
-                drawn = _poisson_count(switch_cdf, u_switch)
-                if drawn > capacity:
-                    bad = True
-                u_accept = _uniform(step_table[m, 5], key, uniform_scale, half)
-                if u_accept > switch_keep ** np.float32(drawn):
-                    hp = not hp
-                    flips += 1
-            xp, rp = y_x, y_r
-            s = (xp - x_low) * inv_dx
-            cell = min(max(np.floor(s), zero), top_cell)
-            row = int(cell) + (m + 1) * cells
-            if xp >= x_low and xp <= x_high:
-                recp = pairs[row, 0] + (s - cell) * pairs[row, 1] + rp
-            else:
-                recp = tails[m + 1] + rp
-        x[p], r[p], rec[p], human[p] = xp, rp, recp, hp
-        z[p] = zp
-        human_dt = human_steps * dt
-        variance_dt = variance_sum * dt
-        ap, ep, nup = a[p], e[p], nu[p]
-        terminal = zero
-        if microstep[p] + J >= horizon:
-            terminal = terminal_linear * xp + terminal_tanh * np.tanh(xp - tanh_center)
-        components[p, 0] = running_sum * dt
-        components[p, 1] = terminal
-        components[p, 2] = -(human_fixed_cost + human_action_cost * ap * ap
-                             + human_effort_cost * ep * ep) * human_dt
-        components[p, 3] = -(ai_cost_sum * dt)
-        components[p, 4] = -switch_rate_cost_half * nup * nup * interval_length
-        components[p, 5] = -switch_fee * np.float32(flips)
-        components[p, 6] = -qv_half * variance_dt
-        components[p, 7] = -qv_half * qv
-        h_s, h_a = _excitation(exact, history[p], counts[p], np.float32(microstep[p] + J) * dt,
-                               kernel_rho, minus_kernel_beta, one, zp, weights)
-        keep = keep_human if hp else ai_keep_effort
-        intensity[p, 0] = baseline_s + keep * (h_s * a_ss + h_a * a_sa)
-        intensity[p, 1] = baseline_a + keep * (h_s * a_as + h_a * a_aa)
-        human_time[p] = human_dt
-        diffusion_qv[p] = variance_dt
-        jump_qv[p] = qv
-        switches[p] = np.float32(flips)
-        invalid[p] = bad or lam_max > incident_bound
+                flip[row] = False
+                if u_switch > switch_cdf[0]:
+                    drawn = _poisson_count(switch_cdf, u_switch)
+                    if drawn > capacity:
+                        invalid[row] = True
+                    u_accept = _uniform(step_table[m, 5], key, uniform_scale, half)
+                    flip[row] = u_accept > (one - nu[row] / switch_bound) ** np.float32(drawn)
+                x[row], r[row] = y_x, y_r
+                s = (y_x - x_low) * inv_dx
+                cell = min(max(np.floor(s), zero), top_cell)
+                at = int(cell) + (m + 1) * cells
+                if y_x >= x_low and y_x <= x_high:
+                    rec[row] = pairs[at, 0] + (s - cell) * pairs[at, 1] + y_r
+                else:
+                    rec[row] = tails[m + 1] + y_r
+            if binds:  # the capacity rule: hand-backs first, then take-overs in agent order
+                free = supervisors
+                for row in range(base, base + agents):
+                    if human[row] and not flip[row]:
+                        free -= 1
+                for row in range(base, base + agents):
+                    if flip[row] and not human[row]:
+                        if free > 0:
+                            free -= 1
+                        else:
+                            flip[row] = False
+                            refused[row] += one
+            for row in range(base, base + agents):
+                if flip[row]:
+                    human[row] = not human[row]
+                    switches[row] += one
+        for row in range(base, base + agents):  # the excitations at the interval's end
+            h[row, 0], h[row, 1] = _excitation(
+                exact, history[row], counts[row], np.float32(microstep[row] + J) * dt,
+                kernel_rho, minus_kernel_beta, one, z[row], weights)
+        for i in range(agents):
+            row = base + i
+            xp = x[row]
+            human_dt = work[row, 3] * dt
+            variance_dt = work[row, 5] * dt
+            ap, ep, nup = a[row], e[row], nu[row]
+            terminal = zero
+            if microstep[row] + J >= horizon:
+                terminal = terminal_linear * xp + terminal_tanh * np.tanh(xp - tanh_center)
+            components[row, 0] = work[row, 2] * dt
+            components[row, 1] = terminal
+            components[row, 2] = -(human_cost[i] + human_action_cost * ap * ap
+                                   + human_effort_cost * ep * ep) * human_dt
+            components[row, 3] = -(work[row, 4] * dt)
+            components[row, 4] = -switch_rate_cost_half * nup * nup * interval_length
+            components[row, 5] = -fee[i] * switches[row]
+            components[row, 6] = -qv_half * variance_dt
+            components[row, 7] = -qv_half * work[row, 1]
+            h_s, h_a = _coupled(h, base, i, agents, coupling, adjacency)
+            keep = one - ep if human[row] else ai_keep_effort
+            intensity[row, 0] = baseline[i, 0] + keep * (h_s * excitation[i, 0]
+                                                         + h_a * excitation[i, 1])
+            intensity[row, 1] = baseline[i, 1] + keep * (h_s * excitation[i, 2]
+                                                         + h_a * excitation[i, 3])
+            human_time[row] = human_dt
+            diffusion_qv[row] = variance_dt
+            jump_qv[row] = work[row, 1]
+            invalid[row] = invalid[row] or work[row, 0] > incident_bound
 
 
 _KERNEL = []
@@ -316,7 +351,7 @@ def threads() -> int:
 def _kernel():
     """The interval kernel, compiled (or loaded from numba's cache) on first use: numba is
     imported here, and the helpers the kernel calls are compiled to be inlined into it."""
-    global numba, _uniform, _poisson_count, _power_sum, _excitation
+    global numba, _uniform, _poisson_count, _power_sum, _excitation, _coupled
     if not _KERNEL:
         if not available():
             raise ImportError(
@@ -333,6 +368,7 @@ def _kernel():
                                                              _poisson_count))
         _power_sum = numba.njit(inline="always")(getattr(_power_sum, "py_func", _power_sum))
         _excitation = numba.njit(inline="always")(getattr(_excitation, "py_func", _excitation))
+        _coupled = numba.njit(inline="always")(getattr(_coupled, "py_func", _coupled))
         _KERNEL.append(numba.njit(parallel=True, cache=True, fastmath=False)(_interval))
     return _KERNEL[0]
 
@@ -361,9 +397,6 @@ class CompiledInterval:
         self.sim = sim
         p, lookup = sim.params, sim.lookup
         values = {
-            "baseline_s": p.baseline[0], "baseline_a": p.baseline[1],
-            "a_ss": p.excitation_matrix[0][0], "a_sa": p.excitation_matrix[0][1],
-            "a_as": p.excitation_matrix[1][0], "a_aa": p.excitation_matrix[1][1],
             "ai_keep_effort": 1.0 - p.ai_effort, "x_drift_gain": sim.x_drift_gain,
             "x_decay": sim.x_decay, "r_decay": sim.r_decay, "x_noise": sim.x_noise_scale,
             "r_noise": sim.r_noise_scale * p.error_vol_scale, "sigma0": p.sigma0,
@@ -382,17 +415,23 @@ class CompiledInterval:
             "half": 0.5, "minus_two": -2.0, "running_linear": p.running_linear,
             "running_tanh": p.running_tanh, "tanh_center": p.tanh_center,
             "ai_fixed_cost": p.ai_fixed_cost, "terminal_linear": p.terminal_linear,
-            "terminal_tanh": p.terminal_tanh, "human_fixed_cost": p.human_fixed_cost_scaled,
-            "human_action_cost": p.human_action_cost, "human_effort_cost": p.human_effort_cost,
+            "terminal_tanh": p.terminal_tanh, "human_action_cost": p.human_action_cost,
+            "human_effort_cost": p.human_effort_cost,
             "switch_rate_cost_half": 0.5 * p.switch_rate_cost,
             "interval_length": sim.steps_per_decision * p.microstep,
-            "switch_fee": p.switch_fee_scaled, "qv_half": 0.5 * p.qv_penalty,
+            "qv_half": 0.5 * p.qv_penalty,
             "kernel_rho": p.kernel_rho, "minus_kernel_beta": -p.kernel_beta,
         }
         self.constants = tuple(np.float32(values[name]) for name in CONSTANTS)
+        agents, net = sim.agent_params, sim.network
         self.tables = tuple(_array(t) for t in (
             sim.kernel_weights[:, 0], sim.filter_decay[:, 0], sim.active_rates, lookup.cells,
-        ))
+        )) + (len(agents), net.supervisors, np.float32(sim.coupling),
+              np.asarray(net.adjacency, dtype=np.float32),
+              np.array([q.baseline for q in agents], dtype=np.float32),  # [N, 2]
+              np.array([np.ravel(q.excitation_matrix) for q in agents], dtype=np.float32),
+              np.array([q.human_fixed_cost_scaled for q in agents], dtype=np.float32),
+              np.array([q.switch_fee_scaled for q in agents], dtype=np.float32))
         self.draws = tuple(_array(t) for t in (
             sim.noise.microstep_bits, sim.noise.candidate_bits, sim.candidate_cdf,
             sim.switch_cdf, lookup.pairs, lookup.tail,
@@ -417,17 +456,21 @@ class CompiledInterval:
         ages = torch.zeros(n, 2, size, dtype=dtype)
         mask = torch.zeros(n, 2, size, dtype=torch.bool)
         invalid = torch.empty(n, dtype=torch.bool)
+        refused = torch.empty(n, dtype=dtype)
+        scratch = (np.empty((n, 8), np.float32), np.empty((n, 2), np.float32),
+                   np.empty(n, np.bool_))
         numba.set_num_threads(threads())
         _kernel()(self.constants, J, sim.steps_per_episode, *self.tables, *(_array(v) for v in (
             x, r, rec, human, z, counts, history, state.microstep, sim.noise.key_bits(state.key),
             a, e, nu,
         )), *self.draws, *(_array(v) for v in (
             components, human_time, diffusion_qv, jump_qv, switches, intensity, ages, mask,
-            invalid,
-        )))
+            invalid, refused,
+        )), *scratch)
         return IntervalSteps(
             x=x, r=r, z=z, recommendation=rec, human=human.to(dtype),
             reward_components=components, human_time=human_time, diffusion_qv=diffusion_qv,
             counts=counts, jump_qv=jump_qv, switches=switches, intensity=intensity,
             incident_ages=ages, incident_mask=mask, invalid=invalid, history=history,
+            refused=refused if sim.capacity_binds else None,
         )

@@ -157,7 +157,7 @@ class Simulator:
             interval; a path with more incidents in one interval is flagged invalid.
         microstep: ``"eager"`` (the reference, vectorised over paths, any device and dtype) or
             ``"compiled"`` (the same interval compiled per path with numba, float32 on the
-            CPU; equal to rounding, see :mod:`oversight_rl.physics.compiled`; one agent only).
+            CPU; equal to rounding, see :mod:`oversight_rl.physics.compiled`).
         network: the agents, supervisors, coupling and per-agent multipliers
             (:class:`~oversight_rl.physics.network.Network`); None is one agent, the
             single-agent model. With ``N`` agents every per-path tensor of the state has
@@ -202,11 +202,6 @@ class Simulator:
         self.max_reported_incidents = int(max_reported_incidents)
         if microstep not in MICROSTEPS:
             raise ValueError(f"microstep={microstep!r} is not supported; allowed: {MICROSTEPS}")
-        if microstep == "compiled" and self.agents > 1:
-            raise ValueError(
-                f"microstep='compiled' simulates one agent; allowed with agents={self.agents}: "
-                "microstep='eager'"
-            )
         self.power_law = p.kernel == "power_law"
         self.history_capacity = int(p.history_capacity) if self.power_law else 0
         self.microstep = microstep
