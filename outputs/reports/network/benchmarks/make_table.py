@@ -1,5 +1,8 @@
 """table.csv, table.md and figure.png of the network benchmarks from the run folders of run.sh,
-with the Lagrangian bound estimate at c = 0 (oversight_rl.dgm.bound).
+with the Lagrangian bound estimate at c = 0 (oversight_rl.dgm.bound); dev.md, the index
+policy's development sweep (dev.sh) and each configuration's best setting; contrasts.csv, the
+paired differences of the best index policy against the other benchmarks on the common-noise
+paths (every run's paths.csv, oversight_rl.evaluation.paths.paired_runs).
 
     .venv/bin/python outputs/reports/network/benchmarks/make_table.py   # from the repository root
 """
@@ -16,12 +19,20 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from oversight_rl.dgm.bound import lagrangian_bound
+from oversight_rl.evaluation.paths import paired_runs, read_paths
 from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 
 HERE = Path(__file__).resolve().parent
 ORACLES = ["outputs/reports/oracle", "outputs/reports/maps/oracles/human_cost_1.25",
            "outputs/reports/network/oracles/human_cost_1.5"]
+HETEROGENEOUS = {"N4_m1_c0_het": [["outputs/reports/oracle"] * 3
+                                  + ["outputs/reports/maps/oracles/excitation_1.5"]]}
+RUN_OF_DEV = {"index_oracle_threshold0": "index_oracle",  # dev setting -> evaluation run
+              "index_lambda0.8125_threshold0": "index_lambda0.8125",
+              "index_lambda1.625_threshold0": "index_lambda1.625"}
+CONTRAST_COLUMNS = ["config", "agents", "supervisors", "coupling", "contrast", "start", "mean",
+                    "ci_low", "ci_high"]
 START_NAMES = {"ai_start": "all_ai", "human_start": "supervised"}
 COLUMNS = ["config", "agents", "supervisors", "coupling", "policy", "start", "objective_mean",
            "ci_low", "ci_high", "per_agent_mean"]
@@ -53,9 +64,10 @@ def main() -> None:
                       f"{s['network']['refused']['mean']:.3f} | {human} |")
     configs = {(r["config"], r["agents"], r["supervisors"], r["coupling"]) for r in rows}
     for config, agents, supervisors, coupling in sorted(configs):
-        if networks[config].coupled or not networks[config].identical:
-            continue  # the bound of identical uncoupled agents (one oracle per price)
-        bound = lagrangian_bound(ORACLES, networks[config], ModelParams())
+        if networks[config].coupled:
+            continue  # the bound of uncoupled agents
+        oracles = HETEROGENEOUS.get(config, ORACLES)
+        bound = lagrangian_bound(oracles, networks[config], ModelParams())
         for start, name in START_NAMES.items():
             b = bound[start]
             mc = next(p for p in b["prices"] if p["lambda"] == b["lambda"])
@@ -79,15 +91,51 @@ def main() -> None:
             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     timing = ["", "| config | run | method | wall time s |", "| --- | --- | --- | --- |",
               *(f"| {c} | {r} | {m} | {w:.1f} |" for c, r, m, w in walls)]
-    (HERE / "table.md").write_text("\n".join(head + md + timing) + "\n")
+    best = development()
+    contrasts = paired_contrasts(best, networks)
+    with open(HERE / "contrasts.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=CONTRAST_COLUMNS)
+        writer.writeheader()
+        writer.writerows(contrasts)
+    paired = ["", "| config | contrast | start | mean [90%] (paired, network total) |",
+              "| --- | --- | --- | --- |",
+              *(f"| {c['config']} | {c['contrast']} | {START_NAMES[c['start']]} | "
+                f"{c['mean']:.3f} [{c['ci_low']:.3f}, {c['ci_high']:.3f}] |" for c in contrasts)]
+    (HERE / "table.md").write_text("\n".join(head + md + timing + paired) + "\n")
     figure(rows)
-    development()
-    print(f"wrote {HERE / 'table.csv'} ({len(rows)} rows), table.md, figure.png, dev.md")
+    print(f"wrote {HERE / 'table.csv'} ({len(rows)} rows), table.md, figure.png, dev.md, "
+          f"contrasts.csv ({len(contrasts)} rows)")
 
 
-def development() -> None:
+def paired_contrasts(best: dict[str, str], networks: dict[str, Network]) -> list[dict]:
+    """The best index run of each configuration (its development choice; the heterogeneous
+    network's one index run) minus every other run of the configuration, per start both ran,
+    paired path by path."""
+    rows = []
+    for config, net in sorted(networks.items()):
+        folder = HERE / "runs" / config
+        runs = {run.parent.name: run.parent for run in folder.glob("*/paths.csv")}
+        chosen = RUN_OF_DEV.get(best.get(config, ""), "index_own_oracles")
+        if chosen not in runs:
+            raise ValueError(f"{config}: the development choice {best.get(config)} has no "
+                             "evaluation run (run.sh evaluates threshold 0 only)")
+        for name, other in sorted(runs.items()):
+            if name == chosen:
+                continue
+            both = read_paths(runs[chosen]).keys() & read_paths(other).keys()
+            for start in [s for s in START_NAMES if s in both]:  # pure AI: the all-AI start
+                c = paired_runs(runs[chosen], other, start)
+                rows.append({"config": config, "agents": net.agents,
+                             "supervisors": net.supervisors, "coupling": net.coupling,
+                             "contrast": f"{chosen} - {name}", "start": start,
+                             "mean": c["mean"], "ci_low": c["ci_low"], "ci_high": c["ci_high"]})
+    return rows
+
+
+def development() -> dict[str, str]:
     """dev.md: the index sweep of dev.sh (256 development paths per start, seed 1) and each
-    configuration's best setting by the mean of the two starts' objectives."""
+    configuration's best setting by the mean of the two starts' objectives; returns
+    ``{config: the best setting's run name}``."""
     best, lines = {}, ["| config | policy | all_ai | supervised | mean of the starts |",
                        "| --- | --- | --- | --- | --- |"]
     for run in sorted((HERE / "dev").glob("*/*/summary.json")):
@@ -99,10 +147,12 @@ def development() -> None:
                      + " | ".join(f"{c['mean']:.3f} [{c['ci_low']:.3f}, {c['ci_high']:.3f}]"
                                   for c in cells) + f" | {mean:.3f} |")
         if config not in best or mean > best[config][1]:
-            best[config] = (summary["method"], mean)
+            best[config] = (summary["method"], mean, run.parent.name)
     lines += ["", "Best by the mean of the starts:", "",
-              *(f"* {config}: {method} ({mean:.3f})" for config, (method, mean) in best.items())]
+              *(f"* {config}: {method} ({mean:.3f})"
+                for config, (method, mean, _) in best.items())]
     (HERE / "dev.md").write_text("\n".join(lines) + "\n")
+    return {config: name for config, (_, _, name) in best.items()}
 
 
 def figure(rows: list[dict]) -> None:
