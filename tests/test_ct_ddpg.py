@@ -41,7 +41,7 @@ PARAMS = ModelParams()
 SCALE = 50.0  # algo.reward_scale
 T = PARAMS.horizon
 DELTA = PARAMS.decision_interval
-FILTERS = filter_columns(OBS)
+FILTERS = filter_columns(40)
 SMALL = {"minibatch_size": 8, "buffer_size": 256, "warmup_steps": 20}
 RTOL = 1e-6  # the brief's relative tolerance on the float64 losses
 P_MIN = 1e-4  # the false-alarm rate of one chi-square check
@@ -457,7 +457,7 @@ def test_value_is_the_terminal_reward_at_the_horizon_for_any_weights(seed):
     (float64 networks, so the hand comparison is to rounding)."""
     torch.manual_seed(seed)
     with _default_dtype(torch.float64):
-        value = make_value_network(MODEL, OBS, PARAMS.terminal_reward, T, SCALE)
+        value = make_value_network(MODEL, OBS, PARAMS.terminal_reward, T, SCALE, 40)
     _perturb(TensorDict.from_module(value), 1.0, seed=seed + 10)
     g = torch.Generator().manual_seed(seed)
     n = 24

@@ -116,14 +116,15 @@ class CTDDPG(OffPolicyLearner):
             model, action_init=config.action_init, effort_init=config.effort_init
         )
         self.actor = make_deterministic_actor(actor_model, observation_dim, control_high)
-        tie_regimes_and_zero_filters(self.actor.module.routed, observation_dim)
+        filters = 2 * int(params.n_filters)  # the observation's filter coordinates
+        tie_regimes_and_zero_filters(self.actor.module.routed, filters)
         self.loss = CTDDPGLoss(
             self.actor,
             make_value_network(
                 model, observation_dim, params.terminal_reward, params.horizon,
-                config.reward_scale,
+                config.reward_scale, filters,
             ),
-            make_rate_network(model, observation_dim, config.rate_output_gain),
+            make_rate_network(model, observation_dim, filters, config.rate_output_gain),
             delta=params.decision_interval,
         )
         self.optimisers = {

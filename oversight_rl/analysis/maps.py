@@ -41,7 +41,8 @@ from tensordict import TensorDict, TensorDictBase
 from oversight_rl.common.checks import check_range
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.envs.policy import Policy, as_policy
-from oversight_rl.envs.transforms import PolicyObservation, filter_update
+from oversight_rl.envs.transforms import OBSERVATIONS, PolicyObservation, filter_update
+from oversight_rl.evaluation.evaluator import check_observation
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
 from oversight_rl.physics.simulator import Simulator
@@ -187,7 +188,8 @@ def map_states(
     """The observations of every ``(k, X)`` of the grid at ``time`` in ``regime``, rows ordered
     ``k``-major, with the keys of the env's observation that policies read (``t``, ``quality``,
     ``regime``, ``incident_counts``, ``recommendation``, ``filters``, ``observation`` and
-    ``("info", "recommendation_error")``). ``filters=False`` keeps the filter coordinates at
+    ``("info", "recommendation_error")``, ``("info", "raw_recommendation")``; the observation
+    is ``spec``'s, public or full). ``filters=False`` keeps the filter coordinates at
     zero, as the evaluator does for a policy trained without them."""
     p, dtype = spec.params, spec.dtype
     n_loads, n_x = len(loads.ages), len(config.qualities)
@@ -212,11 +214,11 @@ def map_states(
             "incident_counts": torch.stack([k, k], dim=-1).to(dtype),
             "recommendation": col(raw if regime == AI else torch.zeros_like(raw)),
             "filters": bank.to(dtype),
-            "info": {"recommendation_error": col(error)},
+            "info": {"recommendation_error": col(error), "raw_recommendation": col(raw)},
         },
         batch_size=[rows],
     )
-    return PolicyObservation()(td)
+    return PolicyObservation(OBSERVATIONS[spec.observation])(td)
 
 
 @dataclass
@@ -272,6 +274,7 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
     """
     config.check(spec.params)
     policy = as_policy(policy)
+    check_observation(policy, spec)
     filters = policy.filters if filters is None else filters
     loads = load_states(spec, config)
     n_loads, n_x = len(loads.ages), len(config.qualities)

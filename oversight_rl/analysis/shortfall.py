@@ -37,7 +37,7 @@ def without_filters(tensordict: TensorDictBase) -> TensorDictBase:
     """A shallow copy with the filter bank and the observation's filter coordinates at zero."""
     view = tensordict.copy()
     observation = view.get("observation").clone()
-    observation[..., filter_columns(observation.shape[-1])] = 0.0
+    observation[..., filter_columns(view.get("filters").shape[-2:].numel())] = 0.0
     view.set("observation", observation)
     return view.set("filters", torch.zeros_like(view.get("filters")))
 

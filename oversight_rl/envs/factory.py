@@ -17,7 +17,7 @@ from torchrl.envs import Compose, TransformedEnv
 
 from oversight_rl.envs.network import GROUP, NetworkOversightEnv
 from oversight_rl.envs.resources import check_device, check_memory
-from oversight_rl.envs.transforms import HawkesFilterBank, PolicyObservation
+from oversight_rl.envs.transforms import OBSERVATIONS, HawkesFilterBank, PolicyObservation
 from oversight_rl.envs.turbulent_oversight import TurbulentOversightEnv
 from oversight_rl.physics.network import SCALES, Network
 from oversight_rl.physics.params import ModelParams, as_params
@@ -35,6 +35,16 @@ def torch_dtype(name: str | torch.dtype, field_name: str = "env.dtype") -> torch
     return resolved
 
 
+def check_observation(name: str, observation: str, agents: int) -> None:
+    """Refuse an observation other than ``public`` and ``full``, or ``full`` on a network."""
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"{name}={observation!r} is not supported; allowed: "
+                         f"{sorted(OBSERVATIONS)}")
+    if observation != "public" and agents > 1:
+        raise ValueError(f"{name}={observation!r} is for one agent; allowed with "
+                         f"env.agents={agents}: 'public'")
+
+
 @dataclass
 class AgentScales:
     """Per-agent multipliers of a network (``env.agent_scales``): one number for every agent
@@ -50,7 +60,8 @@ class AgentScales:
 class EnvConfig:
     """The ``env`` config group: model parameters, numerical settings and the network
     (``env.agents`` AI agents, ``env.supervisors`` of them supervised at most at once, the
-    coupling ``env.coupling`` over ``env.graph``; one agent is the single-agent model)."""
+    coupling ``env.coupling`` over ``env.graph``; one agent is the single-agent model) and the
+    policy's observation (``env.observation``: ``public`` or ``full``, see :class:`EnvSpec`)."""
 
     params: ModelParams = field(default_factory=ModelParams)
     dtype: str = "float32"
@@ -62,6 +73,7 @@ class EnvConfig:
     coupling: float = 0.0
     graph: Any = "complete"
     agent_scales: AgentScales = field(default_factory=AgentScales)
+    observation: str = "public"
 
     def network(self) -> Network:
         """The validated network of these settings (errors name the ``env.`` setting)."""
@@ -77,6 +89,7 @@ class EnvConfig:
     def __post_init__(self) -> None:
         torch_dtype(self.dtype)
         self.network()  # the network's settings and its stability, each refused by name
+        check_observation("env.observation", self.observation, self.agents)
         if self.microstep not in MICROSTEPS:
             raise ValueError(
                 f"env.microstep={self.microstep!r} is not supported; allowed: {list(MICROSTEPS)}"
@@ -108,6 +121,10 @@ class EnvSpec:
             when None).
         network: the agents and supervisors (one agent by default). A network of one agent
             is folded into ``params`` (its multipliers applied): the single-agent model.
+        observation: the policy's observation, ``"public"`` (what a supervisor sees, 46
+            numbers at baseline) or ``"full"`` (one agent: the public observation and what
+            only the oracle sees, the AI's error ``R`` and the raw recommendation in both
+            regimes; :data:`~oversight_rl.envs.transforms.OBSERVATIONS`).
 
     Examples:
         >>> spec = EnvSpec(ModelParams(excitation_scale=1.5))
@@ -123,6 +140,7 @@ class EnvSpec:
     recommender: NominalRecommender | None = None
     microstep: str = "eager"
     network: Network = field(default_factory=Network)
+    observation: str = "public"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "params", as_params(self.params))
@@ -132,6 +150,7 @@ class EnvSpec:
             object.__setattr__(self, "params", self.network.agent_params(self.params)[0])
             object.__setattr__(self, "network", Network())
         self.network.check_stable(self.params)
+        check_observation("observation", self.observation, self.network.agents)
         object.__setattr__(self, "dtype", torch_dtype(self.dtype, "dtype"))
         check_device("device", self.device)
         check_memory(self.params, 1, "paths")  # the noise tables (horizon), before any solve
@@ -142,7 +161,7 @@ class EnvSpec:
     def from_config(cls, cfg: EnvConfig, recommender: NominalRecommender | None = None) -> EnvSpec:
         """The spec of a validated ``env`` config."""
         return cls(cfg.params, cfg.dtype, cfg.device, cfg.max_reported_incidents, recommender,
-                   cfg.microstep, cfg.network())
+                   cfg.microstep, cfg.network(), cfg.observation)
 
 
 def make_env(
@@ -176,7 +195,8 @@ def make_env(
         microstep=spec.microstep,
     )
     transforms = Compose(
-        HawkesFilterBank(spec.params.filter_rates, enabled=filters), PolicyObservation()
+        HawkesFilterBank(spec.params.filter_rates, enabled=filters),
+        PolicyObservation(OBSERVATIONS[spec.observation]),
     )
     return TransformedEnv(base, transforms)
 

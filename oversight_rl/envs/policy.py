@@ -6,6 +6,9 @@ controls ``(a, e, nu)``). Besides the call, it declares, with these defaults:
 * ``name``: its label in tables and run records (None: its ``repr``);
 * ``filters``: whether it reads the Hawkes filter bank (True; False: the evaluator leaves the
   filter coordinates at zero);
+* ``observation``: the observation vector it reads, ``"public"`` or ``"full"`` (a learned
+  policy: the env must give it, :class:`~oversight_rl.envs.factory.EnvSpec`), or None (it reads
+  named entries only, as the benchmarks do; the default);
 * ``starts``: the initial regimes it is meaningful for (both);
 * ``envs``: the envs it acts on (``("single",)``: the single-agent env's ``"action"``;
   ``"network"``: the network env's ``("agents", "action")``, whose starts ``ai_start`` and
@@ -34,6 +37,7 @@ class Policy(abc.ABC):
 
     name: str | None = None
     filters: bool = True
+    observation: str | None = None
     starts: tuple[str, ...] = tuple(STARTS)
     envs: tuple[str, ...] = ("single",)
 
@@ -58,7 +62,7 @@ class _CallablePolicy(Policy):
 
     def __init__(self, function: Any) -> None:
         self.function = function
-        for key in ("name", "filters", "starts", "envs"):
+        for key in ("name", "filters", "observation", "starts", "envs"):
             if hasattr(function, key):
                 setattr(self, key, getattr(function, key))
 

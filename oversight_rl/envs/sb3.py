@@ -231,6 +231,8 @@ class SB3Policy(Policy):
         starts: the starts the policy is evaluated on.
     """
 
+    observation = "public"  # the adapter's observation
+
     def __init__(
         self, model: Any, env: VecEnv, starts: Sequence[str] = ("ai_start", "human_start")
     ):

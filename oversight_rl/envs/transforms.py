@@ -163,21 +163,30 @@ class HawkesFilterBank(Transform):
         )
 
 
-def filter_columns(observation_dim: int) -> slice:
-    """The columns of the filter coordinates ``Z`` in a :class:`PolicyObservation` vector of
-    the default pieces: after ``(t, X, I)``, before ``(N^S, N^A, a_raw)``.
+def filter_columns(filters: int) -> slice:
+    """The columns of the ``filters`` filter coordinates ``Z`` (two channels times the
+    filters per channel) in a :class:`PolicyObservation` vector: right after ``(t, X, I)``.
 
-    >>> filter_columns(46)
+    >>> filter_columns(40)
     slice(3, 43, None)
     """
-    return slice(3, observation_dim - 3)
+    return slice(3, 3 + filters)
+
+
+OBSERVATIONS = {  # env.observation -> the pieces of the policy's observation, in order
+    "public": ("t", "quality", "regime", "filters", "incident_counts", "recommendation"),
+    "full": ("t", "quality", "regime", "filters", "incident_counts", "recommendation",
+             ("info", "recommendation_error"), ("info", "raw_recommendation")),
+}
 
 
 class PolicyObservation(Transform):
     """Concatenates the public observation pieces into the policy's observation vector.
 
     The order is the spec's: ``(t, X, I, filters (C x K, channel S first), N^S, N^A,
-    masked raw recommendation)``, 46 numbers at baseline.
+    masked raw recommendation)``, 46 numbers at baseline (:data:`OBSERVATIONS` ``"public"``);
+    the full observation (``"full"``) appends what only the oracle sees, the AI's error ``R``
+    and the raw recommendation ``a* + R`` in both regimes (48 numbers).
 
     Args:
         in_keys: the pieces, in order (the defaults match :class:`TurbulentOversightEnv` with a
@@ -187,7 +196,7 @@ class PolicyObservation(Transform):
             own batch dimensions (``"agents"``: one observation per agent of a network env).
     """
 
-    DEFAULT_KEYS = ("t", "quality", "regime", "filters", "incident_counts", "recommendation")
+    DEFAULT_KEYS = OBSERVATIONS["public"]
 
     def __init__(
         self,
@@ -196,7 +205,8 @@ class PolicyObservation(Transform):
         group: str | None = None,
     ):
         def key(name):
-            return name if group is None else (group, name)
+            return name if group is None else (group, *((name,) if isinstance(name, str)
+                                                        else name))
 
         super().__init__(in_keys=[key(k) for k in in_keys], out_keys=[key(out_key)])
         self.group = group

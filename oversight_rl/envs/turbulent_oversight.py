@@ -107,7 +107,9 @@ class TurbulentOversightEnv(EnvBase):
     terminal payoff ``g(X_T)`` (running benefit, operating costs, switching costs and fees, QV
     penalties; it equals ``reward`` except on an episode's last decision, 0 at a reset), for
     learners that treat the terminal payoff apart (CT-DDPG). Under ``info`` (never for a
-    learner): true ``intensity``, the ``recommendation_error`` R, the quadratic variation ``qv``,
+    learner of the public observation; the full observation, ``env.observation=full``, adds R
+    and the raw recommendation): true ``intensity``, the ``recommendation_error`` R, the
+    ``raw_recommendation`` ``a*(t, X) + R`` in both regimes, the quadratic variation ``qv``,
     the eight ``reward_components`` (they sum to the reward), ``human_time``, ``human_effort``
     and ``switches`` of the interval, and ``invalid`` for paths that broke a simulator bound.
 
@@ -187,6 +189,7 @@ class TurbulentOversightEnv(EnvBase):
         info = Composite(
             intensity=Unbounded(shape=(*n, 2), dtype=dt, device=self.device),
             recommendation_error=scalar(),
+            raw_recommendation=scalar(),
             qv=scalar(),
             reward_components=Unbounded(
                 shape=(*n, len(REWARD_COMPONENTS)), dtype=dt, device=self.device
@@ -320,6 +323,7 @@ class TurbulentOversightEnv(EnvBase):
             "info": {
                 "intensity": intensity,
                 "recommendation_error": state.r[:, None],
+                "raw_recommendation": state.recommendation[:, None],
                 "qv": state.qv[:, None],
                 "reward_components": components,
                 "human_time": human_time,

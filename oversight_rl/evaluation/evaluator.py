@@ -52,6 +52,14 @@ class EvalConfig:
         check_starts("eval.starts", self.starts)
 
 
+def check_observation(policy: Policy, spec: EnvSpec) -> None:
+    """Refuse a policy that reads another observation vector than ``spec``'s env gives."""
+    if policy.observation not in (None, spec.observation):
+        raise ValueError(
+            f"policy {policy!r} reads the {policy.observation} observation, the env gives the "
+            f"{spec.observation} one; allowed: env.observation={policy.observation}")
+
+
 def check_starts(name: str, starts: Sequence[str]) -> None:
     """Raise ``ValueError`` unless ``starts`` is a non-empty list of distinct known starts."""
     if not starts or any(s not in STARTS for s in starts) or len(set(starts)) != len(starts):
@@ -131,12 +139,14 @@ class Evaluator:
         :mod:`oversight_rl.envs.policy` is the contract).
 
         Raises:
-            ValueError: if it supports none of them, or its settings do not fit the model.
+            ValueError: if it supports none of them, reads another observation than the env
+                gives, or its settings do not fit the model.
         """
         policy = as_policy(policy)
         if "single" not in policy.envs:
             raise ValueError(f"policy {policy!r} acts on a network of agents only; allowed here "
                              "(one agent): a single-agent policy, or NetworkEvaluator")
+        check_observation(policy, self.spec)
         supported = [s for s in (starts or self.starts) if s in policy.starts]
         if not supported:
             raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")

@@ -30,12 +30,12 @@ RATE = "rate"
 VALUE = "state_value"
 
 
-def tie_regimes_and_zero_filters(routed: RegimeRouted, observation_dim: int) -> RegimeRouted:
-    """Zero the first-layer weights on the filter columns of network 0, then copy network 0
-    into every other regime's network (in place; returns ``routed``)."""
+def tie_regimes_and_zero_filters(routed: RegimeRouted, filters: int) -> RegimeRouted:
+    """Zero the first-layer weights on the ``filters`` filter columns of network 0, then copy
+    network 0 into every other regime's network (in place; returns ``routed``)."""
     first = next(m for m in routed.networks[0].modules() if isinstance(m, nn.Linear))
     with torch.no_grad():
-        first.weight[:, filter_columns(observation_dim)] = 0.0
+        first.weight[:, filter_columns(filters)] = 0.0
         for net in routed.networks[1:]:
             net.load_state_dict(routed.networks[0].state_dict())
     return routed
@@ -65,10 +65,11 @@ class TerminalValue(nn.Module):
 
 
 def make_value_network(cfg: ModelConfig, observation_dim: int, terminal_reward: Callable,
-                       horizon: float, scale: float) -> TensorDictModule:
-    """The routed :class:`TerminalValue` writing ``"state_value"``."""
+                       horizon: float, scale: float, filters: int) -> TensorDictModule:
+    """The routed :class:`TerminalValue` writing ``"state_value"`` (``filters``: the number of
+    filter coordinates of the observation)."""
     routed = tie_regimes_and_zero_filters(
-        routed_mlps(cfg, observation_dim, 1, cfg.value_output_gain), observation_dim
+        routed_mlps(cfg, observation_dim, 1, cfg.value_output_gain), filters
     )
     return TensorDictModule(
         TerminalValue(routed, terminal_reward, horizon, scale),
@@ -77,12 +78,12 @@ def make_value_network(cfg: ModelConfig, observation_dim: int, terminal_reward: 
     )
 
 
-def make_rate_network(cfg: ModelConfig, observation_dim: int,
+def make_rate_network(cfg: ModelConfig, observation_dim: int, filters: int,
                       output_gain: float = 1.0) -> TensorDictModule:
     """The routed rate ``q(o, v)`` writing ``"rate"``; its output layer has orthogonal gain
     ``output_gain`` (0: a flat start, ``q`` constant and every advantage zero until the rate
     is learned from data)."""
     routed = tie_regimes_and_zero_filters(
-        routed_mlps(cfg, observation_dim + N_CONTROLS, 1, output_gain), observation_dim
+        routed_mlps(cfg, observation_dim + N_CONTROLS, 1, output_gain), filters
     )
     return TensorDictModule(RoutedQ(routed), in_keys=[*OBSERVATION_KEYS, CONTROL], out_keys=[RATE])

@@ -71,6 +71,7 @@ def load_policy(checkpoint_path: Path | str, name: str | None = None) -> Determi
     )
     learner.load_state_dict(state["learner"])
     policy = learner.deploy_policy()
+    policy.observation = cfg["env"].get("observation", "public")  # what it was trained on
     if name is not None:
         policy.name = name
     return policy
