@@ -113,7 +113,10 @@ def main() -> None:
         writer = csv.DictWriter(f, fieldnames=COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    table(rows, walls, time.perf_counter() - began)
+    pairs = [("Rule", "Oracle"), ("Rule", "Hawkes-PPO"), ("Rule", "Hawkes-SAC"),
+             (full.label, "Oracle"), (full.label, "Hawkes-PPO")]
+    contrasts = [(f"{x} - {y}", paired_contrast(records[x], records[y])) for x, y in pairs]
+    table(rows, walls, time.perf_counter() - began, contrasts)
     figure(rows)
     print(f"wrote decomposition.csv ({len(rows)} rows), decomposition.md, decomposition.png "
           f"({time.perf_counter() - began:.0f} s)")
@@ -132,7 +135,8 @@ def _cell(rows: list[dict], method: str, start: str, term: str) -> str:
     return f"{r['mean']:+.3f} [{r['ci_low']:+.3f}, {r['ci_high']:+.3f}]"
 
 
-def table(rows: list[dict], walls: dict[str, float], total: float) -> None:
+def table(rows: list[dict], walls: dict[str, float], total: float,
+          contrasts: list[tuple[str, dict]]) -> None:
     terms = ["value_mixture", "value_power_law", "kernel", "information", "learning"]
     lines = ["| method | start | " + " | ".join(terms) + " |",
              "| --- | --- | " + " | ".join("---" for _ in terms) + " |"]
@@ -141,6 +145,10 @@ def table(rows: list[dict], walls: dict[str, float], total: float) -> None:
             cells = [_cell(rows, method, start, t) for t in terms]
             if any(cells):
                 lines.append(f"| {method} | {start} | " + " | ".join(cells) + " |")
+    lines += ["", "| paired contrast | AI start [90%] | Human start [90%] |", "| --- | --- | --- |",
+              *(f"| {name} | " + " | ".join(
+                  f"{c[s]['mean']:+.3f} [{c[s]['ci_low']:+.3f}, {c[s]['ci_high']:+.3f}]"
+                  for s in ("ai_start", "human_start")) + " |" for name, c in contrasts)]
     lines += ["", "| method | evaluation wall s (mixture world, both starts) |", "| --- | --- |",
               *(f"| {m} | {w:.0f} |" for m, w in walls.items()),
               "", f"Total wall time {total:.0f} s."]

@@ -1,0 +1,9 @@
+- policy=rule
+- policy.take_back_at=2
+- policy.window=1.0
+- policy.hand_back_after=2.0
+- policy.action=0.5
+- policy.effort=1.0
+- eval.save_paths=true
+- eval.progress=false
+- threads=1
