@@ -343,3 +343,23 @@ def test_bench_sim_runs_the_network_beside_one_agent(tmp_path, capsys):
             rows[(3, line["layer"])]["agent_path_microsteps_per_s_median"]
             / rows[(1, line["layer"])]["agent_path_microsteps_per_s_median"])
     assert "(d) NetworkEvaluator.run" in capsys.readouterr().out
+
+
+def test_bench_sim_compares_the_compiled_network_with_one_compiled_agent(tmp_path):
+    pytest.importorskip("numba")
+    from oversight_rl.bench.__main__ import main
+
+    out = tmp_path / "sim.json"
+    main(["sim", "--batch", "8", "--decisions", "2", "--repeats", "1", "--warmup", "1",
+          "--profile-decisions", "2", "--threads", "1", "--agents", "3", "--microstep",
+          "eager", "compiled", "--json", str(out)])
+    result = json.loads(out.read_text())
+    rate = "agent_path_microsteps_per_s_median"
+    rows = {(r["microstep"], r["agents"], r["layer"]): r[rate] for r in result["results"]}
+    lines = {(line["microstep"], line["layer"]): line for line in result["network"]}
+    assert set(lines) == {(m, layer) for m in ("eager", "compiled") for layer in "abcd"}
+    for (microstep, layer), line in lines.items():
+        assert line["ratio"] == pytest.approx(rows[(microstep, 3, layer)]
+                                              / rows[(microstep, 1, layer)])
+        assert line["ratio_to_compiled"] == pytest.approx(rows[(microstep, 3, layer)]
+                                                          / rows[("compiled", 1, layer)])

@@ -224,20 +224,26 @@ def measure(setup: _Setup, layer: str, decisions: int, repeats: int, warmup: int
 
 
 def network_rates(rows: list[dict], agents: int) -> list[dict]:
-    """Per layer and batch (eager microsteps), the network's median agent-path-microsteps per
-    second against the single agent's measured in the same run (empty for one agent)."""
+    """Per layer, batch and microstep, the network's median agent-path-microsteps per second
+    against the single agent's of the same microstep and, when measured, the single agent's
+    compiled rate (``ratio_to_compiled``), all in the same run (empty for one agent)."""
     if agents == 1:
         return []
-    key = {(r["layer"], r["batch"], r["agents"]): r for r in rows if r["microstep"] == "eager"}
+    key = {(r["layer"], r["batch"], r["microstep"], r["agents"]): r for r in rows}
+    rate = "agent_path_microsteps_per_s_median"
     out = []
-    for (layer, batch, n_agents), row in key.items():
+    for (layer, batch, microstep, n_agents), row in key.items():
         if n_agents != agents:
             continue
-        single = key[(layer, batch, 1)]["agent_path_microsteps_per_s_median"]
-        network = row["agent_path_microsteps_per_s_median"]
-        out.append({"layer": layer, "name": row["name"], "batch": batch, "agents": agents,
-                    "network_median": network, "single_median": single,
-                    "ratio": network / single})
+        single = key[(layer, batch, microstep, 1)][rate]
+        compiled_single = key.get((layer, batch, "compiled", 1), {}).get(rate)
+        line = {"layer": layer, "name": row["name"], "batch": batch, "microstep": microstep,
+                "agents": agents, "network_median": row[rate], "single_median": single,
+                "ratio": row[rate] / single}
+        if compiled_single is not None:
+            line.update(single_compiled_median=compiled_single,
+                        ratio_to_compiled=row[rate] / compiled_single)
+        out.append(line)
     return out
 
 
@@ -505,9 +511,12 @@ def bench_sim(args: argparse.Namespace) -> dict:
           "microstep and agents.")
     network = network_rates(rows, args.agents)
     for line in network:
-        print(f"{line['name']:<31} batch {line['batch']:>6}: {line['agents']} agents "
-              f"{line['network_median']:>14,.0f} against one agent {line['single_median']:>14,.0f}"
-              f" agent-path-microsteps/s (median), ratio {line['ratio']:.3f}")
+        to_compiled = ("" if "ratio_to_compiled" not in line else
+                       f"; to one compiled agent {line['ratio_to_compiled']:.3f}")
+        print(f"{line['name']:<31} {line['microstep']:>8} batch {line['batch']:>6}: "
+              f"{line['agents']} agents {line['network_median']:>12,.0f} against one agent "
+              f"{line['single_median']:>12,.0f} agent-path-microsteps/s (median), ratio "
+              f"{line['ratio']:.3f}{to_compiled}")
 
     decisions = min(args.profile_decisions, full)
     where = {}
