@@ -144,7 +144,7 @@ hydra:
   runtime:
     version: 1.3.8
     version_base: '1.3'
-    cwd: /work/main
+    cwd: /tmp/benchtree
     config_sources:
     - path: hydra.conf
       schema: pkg
@@ -155,7 +155,7 @@ hydra:
     - path: ''
       schema: structured
       provider: schema
-    output_dir: /work/main/outputs/reports/network/benchmarks/dev/N4_m1_c0.1667/index_lambda1.625_threshold0.5
+    output_dir: /tmp/benchtree/outputs/reports/network/benchmarks/dev/N4_m1_c0.1667/index_lambda1.625_threshold0.5
     choices:
       policy: index
       eval: default

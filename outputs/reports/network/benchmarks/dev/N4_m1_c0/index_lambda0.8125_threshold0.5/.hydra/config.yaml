@@ -35,6 +35,8 @@ env:
     kernel_rho: 2.0
     kernel_beta: 1.5
     kernel_fit_step: 0.05
+    kernel: mixture
+    history_capacity: 64
     state_mark_low: 0.1
     state_mark_high: 0.45
     action_mark_low: 0.35
@@ -74,6 +76,7 @@ eval:
   - human_start
   progress: false
   max_invalid_fraction: 0.0
+  save_paths: false
 policy:
   _target_: oversight_rl.dgm.index.index
   oracle: outputs/reports/maps/oracles/human_cost_1.25

@@ -76,6 +76,7 @@ eval:
   - human_start
   progress: false
   max_invalid_fraction: 0.0
+  save_paths: false
 policy:
   _target_: oversight_rl.dgm.index.index
   oracle: outputs/reports/network/oracles/human_cost_1.5

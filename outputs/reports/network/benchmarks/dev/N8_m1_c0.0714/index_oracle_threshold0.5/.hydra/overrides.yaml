@@ -1,0 +1,11 @@
+- env=network
+- env.agents=8
+- env.supervisors=1
+- env.coupling=0.07142857142857142
+- policy=index
+- policy.oracle=outputs/reports/oracle
+- policy.threshold=0.5
+- eval.paths=256
+- eval.seed=1
+- eval.progress=false
+- threads=1

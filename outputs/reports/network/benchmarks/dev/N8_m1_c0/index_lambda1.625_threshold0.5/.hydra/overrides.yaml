@@ -1,0 +1,11 @@
+- env=network
+- env.agents=8
+- env.supervisors=1
+- env.coupling=0
+- policy=index
+- policy.oracle=outputs/reports/network/oracles/human_cost_1.5
+- policy.threshold=0.5
+- eval.paths=256
+- eval.seed=1
+- eval.progress=false
+- threads=1

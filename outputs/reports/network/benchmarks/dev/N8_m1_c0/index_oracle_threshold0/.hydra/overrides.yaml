@@ -1,0 +1,11 @@
+- env=network
+- env.agents=8
+- env.supervisors=1
+- env.coupling=0
+- policy=index
+- policy.oracle=outputs/reports/oracle
+- policy.threshold=0
+- eval.paths=256
+- eval.seed=1
+- eval.progress=false
+- threads=1

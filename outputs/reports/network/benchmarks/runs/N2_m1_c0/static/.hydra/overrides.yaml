@@ -1,0 +1,9 @@
+- env=network
+- env.agents=2
+- env.supervisors=1
+- env.coupling=0
+- policy=static
+- eval.paths=4096
+- eval.save_paths=true
+- eval.progress=false
+- threads=1

@@ -1,0 +1,10 @@
+- env=network
+- env.agents=4
+- env.supervisors=1
+- env.coupling=0.16666666666666666
+- policy=index
+- policy.oracle=outputs/reports/network/oracles/human_cost_1.5
+- eval.paths=4096
+- eval.save_paths=true
+- eval.progress=false
+- threads=1

@@ -1,0 +1,11 @@
+- env=network
+- env.agents=4
+- env.supervisors=1
+- env.coupling=0
+- env.agent_scales.excitation_scale=[1,1,1,1.5]
+- policy=index
+- policy.oracle=[outputs/reports/oracle,outputs/reports/oracle,outputs/reports/oracle,outputs/reports/maps/oracles/excitation_1.5]
+- eval.paths=4096
+- eval.save_paths=true
+- eval.progress=false
+- threads=1

@@ -1,0 +1,10 @@
+- env=network
+- env.agents=4
+- env.supervisors=1
+- env.coupling=0
+- env.agent_scales.excitation_scale=[1,1,1,1.5]
+- policy=static
+- eval.paths=4096
+- eval.save_paths=true
+- eval.progress=false
+- threads=1

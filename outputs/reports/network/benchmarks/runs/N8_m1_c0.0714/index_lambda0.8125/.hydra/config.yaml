@@ -1,0 +1,87 @@
+env:
+  params:
+    horizon: 8.0
+    decision_interval: 0.05
+    microstep: 0.01
+    x0: 0.0
+    r0: 0.0
+    action_max: 1.0
+    effort_max: 1.0
+    switch_rate_max: 4.0
+    ai_effort: 0.01
+    delta: 0.18
+    sigma0: 0.16
+    sigma1: 0.04
+    gamma0: 0.1
+    gamma1: 1.1
+    running_linear: 0.1
+    running_tanh: 0.05
+    terminal_linear: 1.2
+    terminal_tanh: 0.6
+    tanh_center: 1.0
+    human_fixed_cost: 3.25
+    human_action_cost: 0.75
+    human_effort_cost: 1.25
+    ai_fixed_cost: 1.5
+    qv_penalty: 50.0
+    switch_rate_cost: 0.3
+    switch_fee: 0.2
+    baseline_state: 0.35
+    baseline_action: 0.25
+    excitation_ss: 0.4
+    excitation_sa: 0.1
+    excitation_as: 0.1
+    excitation_aa: 0.4
+    kernel_rho: 2.0
+    kernel_beta: 1.5
+    kernel_fit_step: 0.05
+    kernel: mixture
+    history_capacity: 64
+    state_mark_low: 0.1
+    state_mark_high: 0.45
+    action_mark_low: 0.35
+    action_mark_high: 0.85
+    error_reversion: 2.0
+    error_vol_scale: 2.0
+    error_vol_base: 0.0125
+    error_vol_gain: 0.0775
+    error_vol_half: 0.75
+    n_filters: 20
+    filter_rate_step: 0.25
+    incident_thinning_bound: 32.0
+    switch_thinning_bound: 4.0
+    candidate_capacity: 10
+    excitation_scale: 1.0
+    human_cost_scale: 1.0
+    switch_fee_scale: 1.0
+    allow_explosive: false
+  dtype: float32
+  device: cpu
+  max_reported_incidents: 8
+  microstep: eager
+  agents: 8
+  supervisors: 1
+  coupling: 0.07142857142857142
+  graph: complete
+  agent_scales:
+    excitation_scale: 1.0
+    human_cost_scale: 1.0
+    switch_fee_scale: 1.0
+    mu_scale: 1.0
+eval:
+  paths: 4096
+  seed: 2024
+  starts:
+  - ai_start
+  - human_start
+  progress: false
+  max_invalid_fraction: 0.0
+  save_paths: true
+policy:
+  _target_: oversight_rl.dgm.index.index
+  oracle: outputs/reports/maps/oracles/human_cost_1.25
+  threshold: 0.0
+  quadrature: 3
+checkpoint: null
+threads: 1
+kernel_threads: null
