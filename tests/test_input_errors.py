@@ -58,7 +58,8 @@ ONE_LINE_ERRORS = [
     ("evaluate", [*FEW, "env.params.excitaton_scale=1.5"],
      "env.params.excitaton_scale is not a setting of env.params"),
     ("evaluate", [*FEW, "policy=nope"],
-     "policy=nope is not an option of policy; allowed: constant, dgm, index, pure_ai, static"),
+     ("policy=nope is not an option of policy; allowed: constant, dgm, index, pure_ai, rule, "
+      "static")),
     ("evaluate", [*FEW, "eval.seed=abc"], "eval.seed=abc"),
     ("evaluate", [*FEW, "eval.seed=4294969320"],
      "eval.seed=4294969320 is out of range; allowed: integers in [0, 4294967295]"),
