@@ -42,7 +42,7 @@ from oversight_rl.common.checks import check_range
 from oversight_rl.envs.factory import EnvSpec
 from oversight_rl.envs.policy import Policy, as_policy
 from oversight_rl.envs.transforms import OBSERVATIONS, PolicyObservation, filter_update
-from oversight_rl.evaluation.evaluator import check_observation
+from oversight_rl.evaluation.evaluator import check_policy_observation
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
 from oversight_rl.physics.simulator import Simulator
@@ -274,7 +274,7 @@ def delegation_map(policy: Policy, spec: EnvSpec, config: MapConfig, name: str |
     """
     config.check(spec.params)
     policy = as_policy(policy)
-    check_observation(policy, spec)
+    check_policy_observation(policy, spec)
     filters = policy.filters if filters is None else filters
     loads = load_states(spec, config)
     n_loads, n_x = len(loads.ages), len(config.qualities)

@@ -102,6 +102,11 @@ def oracle_prices(solved: ModelParams | Sequence[ModelParams], network: Network,
     return prices
 
 
+def _each_agent(items: list, agents: int) -> list:
+    """One item per agent: the one item repeated, or the list of one per agent."""
+    return items * agents if len(items) == 1 else items
+
+
 def _advantage(oracle: GreedyHJBPolicy, rows: TensorDictBase) -> torch.Tensor:
     """``V_Human - V_AI`` of ``oracle`` at the agents' ``rows`` (the values alone: no
     derivatives)."""
@@ -149,9 +154,6 @@ class IndexPolicy(Policy):
         self._controls = [OracleHumanControls(o) for o in oracles]
         self.prices: list[float] | None = None
 
-    def _per_agent(self, agents: int) -> list[GreedyHJBPolicy]:
-        return self.oracles * agents if len(self.oracles) == 1 else self.oracles
-
     def check_network(self, network: Network, params: ModelParams) -> None:
         """Refuse an oracle of other parameters; record each agent's price."""
         solved = [o.hjb.params for o in self.oracles]
@@ -163,7 +165,8 @@ class IndexPolicy(Policy):
         shape = agents.batch_size
         if len(self.oracles) == 1:  # one oracle: every agent's rows at once
             return _advantage(self.oracles[0], agents.reshape(-1)).reshape(shape) - self.threshold
-        columns = [_advantage(o, agents[:, i]) for i, o in enumerate(self._per_agent(shape[1]))]
+        oracles = _each_agent(self.oracles, shape[1])
+        columns = [_advantage(o, agents[:, i]) for i, o in enumerate(oracles)]
         return torch.stack(columns, 1) - self.threshold
 
     def human_controls(self, agents: TensorDictBase, needed: torch.Tensor) -> torch.Tensor:
@@ -173,17 +176,14 @@ class IndexPolicy(Policy):
         if len(self.oracles) == 1:
             return human_controls_where(needed, agents, self._controls[0], dtype)
         columns = [human_controls_where(needed[:, i], agents[:, i], controls, dtype)
-                   for i, controls in enumerate(self._per_agent_controls(needed.shape[1]))]
+                   for i, controls in enumerate(_each_agent(self._controls, needed.shape[1]))]
         return torch.stack(columns, 1)
-
-    def _per_agent_controls(self, agents: int) -> list[OracleHumanControls]:
-        return self._controls * agents if len(self._controls) == 1 else self._controls
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         agents = tensordict.get(GROUP)
         priority = self.priority(agents)
         regime = agents.get("regime").squeeze(-1)
-        params = [o.hjb.params for o in self._per_agent(agents.batch_size[1])]
+        params = [o.hjb.params for o in _each_agent(self.oracles, agents.batch_size[1])]
 
         def per_agent(name: str) -> torch.Tensor:
             return priority.new_tensor([getattr(p, name) for p in params])

@@ -52,7 +52,7 @@ class EvalConfig:
         check_starts("eval.starts", self.starts)
 
 
-def check_observation(policy: Policy, spec: EnvSpec) -> None:
+def check_policy_observation(policy: Policy, spec: EnvSpec) -> None:
     """Refuse a policy that reads another observation vector than ``spec``'s env gives."""
     if policy.observation not in (None, spec.observation):
         raise ValueError(
@@ -146,7 +146,7 @@ class Evaluator:
         if "single" not in policy.envs:
             raise ValueError(f"policy {policy!r} acts on a network of agents only; allowed here "
                              "(one agent): a single-agent policy, or NetworkEvaluator")
-        check_observation(policy, self.spec)
+        check_policy_observation(policy, self.spec)
         supported = [s for s in (starts or self.starts) if s in policy.starts]
         if not supported:
             raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")
