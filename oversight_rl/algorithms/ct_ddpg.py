@@ -29,7 +29,7 @@ from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
 from oversight_rl.algorithms.off_policy import OffPolicyLearner, scheduled_adam
 from oversight_rl.algorithms.segments import SegmentReplay
 from oversight_rl.common.checks import check_range
-from oversight_rl.models.actor_critic import ModelConfig
+from oversight_rl.models.actor_critic import N_CONTROLS, ModelConfig
 from oversight_rl.models.continuous_time import (
     make_rate_network,
     make_value_network,
@@ -68,11 +68,24 @@ class CTDDPGConfig(DDPGConfig):
     effort_init: float = 0.45
     rate_output_gain: float = 0.0
     actor_delay_updates: int = 1536
+    centre: str = "policy"
+    penalty: float = 0.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
         check_range("algo.rate_output_gain", self.rate_output_gain, 0.0)
         check_range("algo.actor_delay_updates", self.actor_delay_updates, 0, integer=True)
+        if self.centre not in CTDDPGLoss.CENTRES:
+            raise ValueError(
+                f"algo.centre={self.centre!r} is unknown; allowed: {list(CTDDPGLoss.CENTRES)}"
+            )
+        if self.centre == "batch_mean":
+            check_range("algo.penalty", self.penalty, 0.0, low_open=True)
+        elif self.penalty != 0.0:
+            raise ValueError(
+                f"algo.penalty={self.penalty} is not used with algo.centre={self.centre}; "
+                "allowed: 0 (or algo.centre=batch_mean)"
+            )
         check_range("algo.segment_min", self.segment_min, 1, integer=True)
         check_range("algo.segment_max", self.segment_max, self.segment_min, integer=True)
         if self.segment_max > self.warmup_steps:
@@ -126,6 +139,8 @@ class CTDDPG(OffPolicyLearner):
             ),
             make_rate_network(model, observation_dim, filters, config.rate_output_gain),
             delta=params.decision_interval,
+            centre=config.centre,
+            penalty=config.penalty,
         )
         self.optimisers = {
             "actor": scheduled_adam(self.loss.actor_network_params.values(True, True),
@@ -186,6 +201,9 @@ class CTDDPG(OffPolicyLearner):
                                 self.loss.value_network_params)
 
     def gradient_step(self, batch: TensorDictBase) -> dict[str, float]:
+        if self.config.centre == "behaviour":  # the antithetic draws of the current noise
+            noise = torch.randn((*batch.shape, N_CONTROLS), generator=self.generator)
+            batch.set("behaviour_noise", self.collection_policy.std * noise)
         out = self.loss(batch)
         if self.updates < self.config.actor_delay_updates:  # the actor waits for the critic
             self._step(out["loss_value"], ("critic",))

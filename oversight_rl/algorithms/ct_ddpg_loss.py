@@ -11,17 +11,31 @@ true on the segment's own decisions (a prefix of each row). With
     ( Vbar(o_{k+l}) - V(o_k) + sum_j ( r_run_j / scale - delta * A(o_j, v_j) ) )^2,
     A(o, v) = q(o, v) - q(o, mu(o)),
 
-minimised jointly in ``v`` and ``q`` with the actor held fixed; ``Vbar`` is the Polyak target
+minimised jointly in ``v`` and ``q`` with the actor held fixed (``centre="policy"``, the
+source's loss); ``Vbar`` is the Polyak target
 of the value network, or the terminal value ``g(x_T) / scale`` when the segment ends at an
 episode's terminal decision. The actor loss is ``-delta * E[q(o, mu(o))]`` over the segments'
 decisions, with ``q`` held fixed. Only the value network has a target (TorchRL's
 ``target_value_network_params``, updated by :class:`~torchrl.objectives.SoftUpdate`); there is
 no target actor and no target rate network, and no value estimator.
 
+The source's loss sees the advantages only through their sum, so shifting every replayed
+advantage by ``-c`` and raising ``V`` by ``c (T - t)`` leaves it unchanged (docs/model.md
+section 7.4). Two variants remove that freedom:
+
+* ``centre="behaviour"``: the advantage is centred on the behaviour distribution,
+  ``A(o, v) = q(o, v) - (q(o, clip(mu + n)) + q(o, clip(mu - n))) / 2`` with the antithetic
+  pair of the batch's ``"behaviour_noise"`` ``n`` (the exploration std times a standard normal
+  draw, per decision; clipped to the control box ``[-1, 1]``), so the replayed advantages
+  average zero in every state and ``V`` is the value of the collecting policy;
+* ``centre="batch_mean"``: the source's advantage and a penalty ``penalty x (mean_j A_j)^2`` on
+  the batch's mean replayed advantage added to ``loss_value``.
+
 Tensordict keys (``set_keys``): ``observation``, ``regime``, ``control`` (the normalised
 controls ``v``), ``("next", "observation")``, ``("next", "regime")``,
 ``("next", "running_reward")`` (the reward without the terminal payoff),
-``("next", "terminated")`` and ``segment_mask``. Outputs: ``loss_value``, ``loss_actor`` and
+``("next", "terminated")``, ``segment_mask`` and, for ``centre="behaviour"``,
+``behaviour_noise``. Outputs: ``loss_value``, ``loss_actor`` and
 the diagnostics ``residual_abs``, ``value``, ``advantage``, ``segment_length``.
 """
 
@@ -48,7 +62,11 @@ class CTDDPGLoss(LossModule):
             provides ``terminal_reward``, ``horizon`` and ``scale``).
         rate_network: writes ``"rate"`` ``q(o, v)`` from the observation and ``"control"``.
         delta: the decision interval (0.05).
+        centre: ``"policy"`` (the source's), ``"behaviour"`` or ``"batch_mean"``.
+        penalty: the weight of the batch-mean penalty (``centre="batch_mean"`` only).
     """
+
+    CENTRES: ClassVar[tuple[str, ...]] = ("policy", "behaviour", "batch_mean")
 
     @dataclass
     class _AcceptedKeys:
@@ -60,6 +78,7 @@ class CTDDPGLoss(LossModule):
         running_reward: NestedKey = "running_reward"
         terminated: NestedKey = "terminated"
         segment_mask: NestedKey = "segment_mask"
+        behaviour_noise: NestedKey = "behaviour_noise"
 
     default_keys = _AcceptedKeys
     tensor_keys: _AcceptedKeys
@@ -82,14 +101,19 @@ class CTDDPGLoss(LossModule):
         value_network: TensorDictModule,
         rate_network: TensorDictModule,
         delta: float,
+        centre: str = "policy",
+        penalty: float = 0.0,
     ) -> None:
         super().__init__()
+        if centre not in self.CENTRES:
+            raise ValueError(f"algo.centre={centre!r} is unknown; allowed: {list(self.CENTRES)}")
         self.convert_to_functional(actor_network, "actor_network")
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         self.convert_to_functional(rate_network, "rate_network")
         terminal = value_network.module
         self.terminal_reward, self.scale = terminal.terminal_reward, terminal.scale
         self.delta = float(delta)
+        self.centre, self.penalty = centre, float(penalty)
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
         pass  # no value estimator
@@ -103,6 +127,19 @@ class CTDDPGLoss(LossModule):
         td = tensordict.select(keys.observation, keys.regime).set(keys.control, control)
         with params.to_module(self.rate_network):
             return self.rate_network(td).get(RATE)
+
+    def _centre(self, rows: TensorDictBase, mu: torch.Tensor) -> torch.Tensor:
+        """What the replayed rate is measured from: ``q(o, mu)``, or the antithetic mean over
+        the behaviour distribution (``centre="behaviour"``)."""
+        params = self.rate_network_params
+        if self.centre != "behaviour":
+            return self._rate(rows, mu, params)
+        keys = self.tensor_keys
+        noise = rows.get(keys.behaviour_noise)
+        pair = torch.cat([(mu + noise).clamp(-1.0, 1.0), (mu - noise).clamp(-1.0, 1.0)])
+        states = rows.select(keys.observation, keys.regime)
+        both = self._rate(torch.cat([states, states]), pair, params)
+        return 0.5 * (both[: len(rows)] + both[len(rows):])
 
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         keys = self.tensor_keys
@@ -128,14 +165,15 @@ class CTDDPGLoss(LossModule):
                     keys.control
                 )
         taken = self._rate(rows, rows.get(keys.control), self.rate_network_params)
-        centred = self._rate(rows, mu, self.rate_network_params)
-        advantage = taken - centred  # A(o_j, v_j), [M, 1]
+        advantage = taken - self._centre(rows, mu)  # A(o_j, v_j), [M, 1]
         increments = (
             rows.get(("next", keys.running_reward)) / self.scale - self.delta * advantage
         )
         integral = torch.zeros_like(value).index_add(0, owner, increments)
         residual = target - value + integral
         loss_value = residual.pow(2).mean()
+        if self.centre == "batch_mean":
+            loss_value = loss_value + self.penalty * advantage.mean().pow(2)
 
         with self.actor_network_params.to_module(self.actor_network):
             policy = self.actor_network(rows.select(keys.observation, keys.regime)).get(
