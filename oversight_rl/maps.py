@@ -127,6 +127,11 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
         policy = load_policy(cfg.checkpoint)
     else:
         policy = as_policy(instantiate(cfg.policy))
+    if "single" not in policy.envs:
+        raise ValueError(
+            f"policy {policy!r} acts on a network of agents; maps draws one agent's rule: "
+            "allowed: a single-agent policy or checkpoint"
+        )
     policy.check_params(spec.params)  # its settings against the model's, before any map
     oracle = None
     if cfg.get("oracle"):

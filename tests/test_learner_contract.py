@@ -15,8 +15,9 @@ import pytest
 import torch
 
 from oversight_rl.algorithms import LEARNERS, Learner, make_learner
-from oversight_rl.envs.factory import EnvSpec, make_env
+from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
 from oversight_rl.models.actor_critic import ModelConfig
+from oversight_rl.physics.network import Network
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.training.collector import RolloutCollector
 
@@ -41,7 +42,7 @@ def _weights(learner: Learner) -> dict[str, list[torch.Tensor]]:
 
 def _expected_gain(name: str, is_output: bool, learner: Learner) -> float:
     model = ModelConfig()
-    if not is_output:
+    if not is_output or ".encoder." in name:  # a network learner's agent encodings are hidden
         return model.hidden_gain
     if name.startswith("actor"):
         return model.actor_output_gain
@@ -87,9 +88,14 @@ def test_initial_critic_values_are_small_on_real_observations(name):
     """On 10 decisions of 128 real paths (both starts) with the collection policy, the initial
     critic's values (training-reward units, ``r / 50``) have mean and spread below 0.2, well
     under the return-to-go scale (about 1-2): a critic that starts with an overestimate has
-    to unwind it first (SAC with TorchRL's redrawn twin copies: mean +0.5, std 0.8)."""
+    to unwind it first (SAC with TorchRL's redrawn twin copies: mean +0.5, std 0.8). A network
+    learner's critic is read on a network of 3 agents with one supervisor."""
     learner = _learner(name)
-    env = make_env(EnvSpec(ModelParams()), 128, "split", filters=True, seed=5)
+    if "network" in learner.envs:
+        spec = EnvSpec(ModelParams(), network=Network(agents=3, supervisors=1))
+        env = make_network_env(spec, 128, "split", filters=True, seed=5)
+    else:
+        env = make_env(EnvSpec(ModelParams()), 128, "split", filters=True, seed=5)
     collector = RolloutCollector(env, learner.collection_policy, 10, learner.rollout_keys)
     data, _ = collector.rollout()
     with torch.no_grad():

@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from oversight_rl.algorithms.base import AlgoConfig, Learner
 from oversight_rl.algorithms.ct_ddpg import CTDDPG, CTDDPGConfig
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
+from oversight_rl.algorithms.network_ppo import NetworkPPO
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
 from oversight_rl.algorithms.sac import SAC, SACConfig
 from oversight_rl.common.checks import structured
@@ -19,7 +20,16 @@ LEARNERS = {
     "sac": (SACConfig, SAC),
     "ddpg": (DDPGConfig, DDPG),
     "ct_ddpg": (CTDDPGConfig, CTDDPG),
+    "network_ppo": (PPOConfig, NetworkPPO),
 }
+
+
+def learner_class(algo: Mapping | object) -> type[Learner]:
+    """The learner class that ``algo.learner`` names (``ValueError`` for an unknown name)."""
+    name = algo.get("learner", "ppo") if isinstance(algo, Mapping) else algo.learner
+    if name not in LEARNERS:
+        raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
+    return LEARNERS[name][1]
 
 
 def make_learner(
@@ -39,10 +49,8 @@ def make_learner(
         >>> learner.filters
         False
     """
-    name = algo.get("learner", "ppo") if isinstance(algo, Mapping) else algo.learner
-    if name not in LEARNERS:
-        raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
-    schema, cls = LEARNERS[name]
+    cls = learner_class(algo)
+    schema = next(schema for schema, c in LEARNERS.values() if c is cls)
     extra = {"params": params} if cls.uses_params else {}
     return cls(
         structured(schema, algo, "algo"),
@@ -63,7 +71,9 @@ __all__ = [
     "CTDDPGConfig",
     "DDPGConfig",
     "Learner",
+    "NetworkPPO",
     "PPOConfig",
     "SACConfig",
+    "learner_class",
     "make_learner",
 ]

@@ -105,6 +105,7 @@ class PPO(Learner):
     """
 
     on_policy = True
+    loss_keys = LOSS_KEYS  # what a minibatch holds
     rollout_keys = (
         "observation",
         "regime",
@@ -136,8 +137,9 @@ class PPO(Learner):
         control_high: Sequence[float],
     ) -> None:
         self.config, self.filters = config, bool(config.filters)
-        self.actor, self.collection_policy = make_actor(model, observation_dim, control_high)
-        self.critic = make_critic(model, observation_dim)
+        self.actor, self.collection_policy, self.critic = self.networks(
+            model, observation_dim, control_high
+        )
         self.loss = ClipPPOLoss(
             self.actor,
             self.critic,
@@ -160,6 +162,12 @@ class PPO(Learner):
         )
         self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
         self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+
+    @staticmethod
+    def networks(model: ModelConfig, observation_dim: int, control_high: Sequence[float]):
+        """``(actor, collection policy, critic)``: the routed single-agent ones."""
+        return (*make_actor(model, observation_dim, control_high),
+                make_critic(model, observation_dim))
 
     # ------------------------------------------------------------------ per rollout
     def estimate(self, rollout: TensorDictBase) -> TensorDictBase:
@@ -206,7 +214,7 @@ class PPO(Learner):
         c = self.config
         factor = self.set_learning_rates(transitions)
         rollout = self.estimate(rollout)
-        flat = rollout.select(*LOSS_KEYS).reshape(-1)
+        flat = rollout.select(*self.loss_keys).reshape(-1)
         n = flat.shape[0]
         sums: dict[str, float] = defaultdict(float)
         steps = 0

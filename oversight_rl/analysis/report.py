@@ -40,6 +40,11 @@ COMPARISON = (
     ("volatility", "mean path volatility"),
     ("terminal_quality", "mean $X_T$"),
 )
+NETWORK_COMPARISON = (  # a network's headline statistics (evaluation.stats.headline)
+    ("objective", "network objective (total)"),
+    ("per_agent_objective", "objective per agent"),
+    ("human_time_pct", "supervisor utilisation %"),
+)
 
 
 def method_table(results: dict[str, dict[str, dict]], digits: int = 3) -> str:
@@ -70,15 +75,16 @@ def detail_table(results: dict[str, dict[str, dict]], digits: int = 3) -> str:
     return format_table(rows, markdown=True, digits=digits)
 
 
-def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path) -> Path:
-    """Figure 1: objective, mean path volatility and mean ``X_T`` per method, 90% error bars,
-    AI start and Human start side by side."""
+def plot_method_comparison(results: dict[str, dict[str, dict]], path: Path,
+                           panels: tuple[tuple[str, str], ...] = COMPARISON) -> Path:
+    """Figure 1: objective, mean path volatility and mean ``X_T`` per method (or other
+    ``panels``: statistic and title), 90% error bars, AI start and Human start side by side."""
     methods = list(results)
     x = np.arange(len(methods))
     width = max(4.2, 0.5 * len(methods) + 0.8)  # panels widen with the number of methods
-    fig, axes = plt.subplots(1, len(COMPARISON), figsize=(width * len(COMPARISON), 3.6))
+    fig, axes = plt.subplots(1, len(panels), figsize=(width * len(panels), 3.6))
     starts = list(STARTS)
-    for ax, (key, title) in zip(axes, COMPARISON):
+    for ax, (key, title) in zip(axes, panels):
         for j, start in enumerate(starts):
             rows = [
                 (i, results[m][start][key]) for i, m in enumerate(methods) if start in results[m]

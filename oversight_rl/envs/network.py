@@ -19,6 +19,7 @@ from oversight_rl.common.checks import check_seed
 from oversight_rl.envs.resources import check_device, check_memory
 from oversight_rl.envs.turbulent_oversight import (
     _NOT_TERMINAL,
+    TurbulentOversightEnv,
     check_action,
     checked_batch,
     reward_without_terminal,
@@ -120,6 +121,7 @@ class NetworkOversightEnv(EnvBase):
     """
 
     batch_locked = True
+    group = GROUP  # where the per-agent entries live
 
     def __init__(
         self,
@@ -340,6 +342,11 @@ class NetworkOversightEnv(EnvBase):
             batch_size=n,
             device=self.device,
         )
+
+    # the same fields as the single-agent env's (simulator state, episode counters, seed,
+    # initial regimes [n, N], path ids): its resumable state, saved and restored alike
+    get_state = TurbulentOversightEnv.get_state
+    set_state = TurbulentOversightEnv.set_state
 
     @property
     def state(self) -> SimState:

@@ -287,7 +287,8 @@ class NetworkEvaluator(Evaluator):
         if "network" not in policy.envs:
             raise ValueError(
                 f"policy {policy!r} is a single-agent policy; allowed on a network of "
-                f"agents={self.network.agents}: a network policy (policy=pure_ai, static, index)")
+                f"agents={self.network.agents}: a network policy (policy=pure_ai, static, "
+                "index, or a network learner's checkpoint: algo=network_hawkes_ppo)")
         supported = [s for s in (starts or self.starts) if s in policy.starts]
         if not supported:
             raise ValueError(f"policy {policy!r} supports none of the starts {list(self.starts)}")

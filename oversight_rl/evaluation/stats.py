@@ -457,6 +457,24 @@ def summarise_network(records: dict[str, torch.Tensor], horizon: float, supervis
             "n_paths": n_valid}
 
 
+def headline(stats: dict) -> dict:
+    """The statistics a run selects and reports by: a single agent's as they are; a network's
+    (:func:`summarise_network`) its total objective, switches and incidents, with the
+    supervisors' utilisation as its ``human_time_pct``.
+
+    Examples:
+        >>> s = {"network": {"objective": 1, "supervisor_utilisation_pct": 40},
+        ...      "agents": {}, "invalid_paths": 0, "n_paths": 8}
+        >>> headline(s)["human_time_pct"], headline(s)["invalid_paths"]
+        (40, 0)
+    """
+    if "network" not in stats:
+        return stats
+    network = stats["network"]
+    return {**network, "human_time_pct": network["supervisor_utilisation_pct"],
+            "invalid_paths": stats["invalid_paths"], "n_paths": stats["n_paths"]}
+
+
 NETWORK_COLUMNS = (
     ("objective", "objective (total)"),
     ("per_agent_objective", "objective per agent"),

@@ -286,12 +286,14 @@ class DeterministicPolicy(Policy):
         Hawkes-PPO
     """
 
+    filters_key: str | tuple[str, ...] = "filters"  # where the env writes the filter bank
+
     def __init__(self, policy: TensorDictModule, filters: bool, name: str) -> None:
         self.module, self.filters, self.name = policy, bool(filters), name
 
     def __call__(self, tensordict: TensorDictBase) -> TensorDictBase:
         if not self.filters:
-            filters = tensordict.get("filters", None)
+            filters = tensordict.get(self.filters_key, None)
             if filters is not None and bool(filters.any()):
                 raise ValueError(
                     f"{self.name} was trained without the Hawkes filter bank but receives "

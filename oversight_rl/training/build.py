@@ -8,9 +8,10 @@ from pathlib import Path
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from oversight_rl.algorithms import make_learner
-from oversight_rl.envs.factory import EnvSpec, make_env
-from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.algorithms import learner_class, make_learner
+from oversight_rl.envs.factory import EnvSpec, make_env, make_network_env
+from oversight_rl.envs.network import GROUP
+from oversight_rl.evaluation.evaluator import Evaluator, NetworkEvaluator
 from oversight_rl.training.collector import RolloutCollector
 from oversight_rl.training.config import TrainSettings, control_high
 from oversight_rl.training.loggers import MetricLogger
@@ -24,15 +25,18 @@ def build(
     spec = EnvSpec.from_config(settings.env)
     params = spec.params
     torch.manual_seed(settings.seed)
-    env = make_env(spec, settings.collector.envs, "split", filters=settings.algo.filters,
-                   seed=settings.seed)
-    observation_dim = int(env.observation_spec["observation"].shape[-1])
+    network = "network" in learner_class(settings.algo).envs  # else the single-agent env
+    env = (make_network_env if network else make_env)(
+        spec, settings.collector.envs, "split", filters=settings.algo.filters, seed=settings.seed
+    )
+    key = (GROUP, "observation") if network else "observation"
+    observation_dim = int(env.observation_spec[key].shape[-1])
     learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params),
                            params)
     collector = RolloutCollector(
         env, learner.collection_policy, settings.algo.rollout_decisions, learner.rollout_keys
     )
-    dev = Evaluator(
+    dev = (NetworkEvaluator if network else Evaluator)(
         spec,
         paths=settings.eval.dev_paths,
         seed=settings.eval.dev_seed,

@@ -60,6 +60,8 @@ class RolloutCollector:
             )
         self.env, self.policy, self.decisions = env, policy, int(decisions)
         self.keys = list(keys)
+        # the per-agent entries of a network env live under its group
+        self.group = getattr(env.base_env, "group", None)
         n = env.batch_size[0]
         self._td: TensorDictBase | None = None
         self._returns = torch.zeros(n, dtype=torch.float64)
@@ -83,7 +85,10 @@ class RolloutCollector:
             self._td = self.env.reset()
             self.seconds["simulation"] += time.perf_counter() - t0
         steps, finished = [], {s: [] for s in STARTS}
-        starts = self.env.base_env.initial_regime
+        n = self.batch_size
+        # a path's start: Human if any of its agents starts Human (the network's "supervised")
+        starts = self.env.base_env.initial_regime.reshape(n, -1).amin(-1)
+        reward_key = ("next", "reward") if self.group is None else ("next", self.group, "reward")
         with torch.no_grad():
             for _ in range(self.decisions):
                 t0 = time.perf_counter()
@@ -93,7 +98,7 @@ class RolloutCollector:
                 self.seconds["policy"] += t1 - t0
                 self.seconds["simulation"] += time.perf_counter() - t1
                 steps.append(out.select(*self.keys, strict=False))
-                self._returns += out.get(("next", "reward")).reshape(-1).double()
+                self._returns += out.get(reward_key).reshape(n, -1).sum(-1).double()
                 done = out.get(("next", "done")).reshape(-1)
                 if bool(done.any()):
                     for start, regime in STARTS.items():
@@ -103,11 +108,12 @@ class RolloutCollector:
         data = torch.stack(steps, dim=1)
         return data, self._stats(data, finished)
 
-    @staticmethod
-    def _stats(data: TensorDictBase, finished: dict[str, list[torch.Tensor]]) -> dict[str, float]:
+    def _stats(self, data: TensorDictBase,
+               finished: dict[str, list[torch.Tensor]]) -> dict[str, float]:
         stats: dict[str, float] = {}
-        regime = data.get("regime", None)
-        action = data.get("action", None)
+        group = data if self.group is None else data.get(self.group, None)
+        regime = None if group is None else group.get("regime", None)
+        action = None if group is None else group.get("action", None)
         if regime is not None:
             human = regime.squeeze(-1) == 0
             stats["human_share"] = float(human.float().mean())
@@ -116,8 +122,9 @@ class RolloutCollector:
                 if bool(human.any()):
                     stats["human_action_mean"] = float(action[..., 0][human].mean())
                     stats["human_effort_mean"] = float(action[..., 1][human].mean())
-        if ("next", "reward") in data.keys(True):
-            stats["reward_mean"] = float(data.get(("next", "reward")).mean())
+        reward_key = ("next", "reward") if self.group is None else ("next", self.group, "reward")
+        if reward_key in data.keys(True):  # per agent and decision
+            stats["reward_mean"] = float(data.get(reward_key).mean())
         for start, chunks in finished.items():
             returns = torch.cat(chunks) if chunks else torch.empty(0)
             if returns.numel():
@@ -140,4 +147,6 @@ class RolloutCollector:
             if carried is None
             else TensorDict(carried, batch_size=self.env.batch_size, device=self.env.device)
         )
+        if self._td is not None and self.group is not None:  # per agent: [n, N] again
+            self._td.get(self.group).auto_batch_size_(batch_dims=2)
         self._returns = state["returns"].clone()

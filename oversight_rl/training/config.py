@@ -173,6 +173,23 @@ def check_comparable(folder: Path, paths: int) -> None:
         )
 
 
+def check_env_fits_learner(name: str, learner: type, env: EnvConfig) -> int:
+    """A single-agent learner trains on one agent, a network learner on the public
+    observation; returns the agents per training path."""
+    network = "network" in learner.envs
+    if not network and env.agents > 1:
+        raise ValueError(
+            f"env.agents={env.agents} is a network; algo={name} learns one agent; allowed: "
+            "env.agents=1, or a network learner (algo=network_hawkes_ppo)"
+        )
+    if network and env.observation != "public":
+        raise ValueError(
+            f"env.observation={env.observation} is not available to algo={name}; allowed: "
+            "public"
+        )
+    return env.agents
+
+
 def _flag(name: str, value) -> bool:
     """A true/false setting of the top level (which has no schema to type it)."""
     if not isinstance(value, bool):
@@ -208,8 +225,10 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     )
     params: ModelParams = groups["env"].params
     check_model_controls(groups["model"], control_high(params))
+    agents = check_env_fits_learner(cfg.algo.get("name", learner), LEARNERS[learner][1],
+                                    groups["env"])
     dtype = torch_dtype(groups["env"].dtype)
-    check_memory(params, collector.envs, "collector.envs", dtype)  # before any allocation
+    check_memory(params, collector.envs * agents, "collector.envs", dtype)  # before allocating
     check_memory(params, evaluation.paths * len(evaluation.starts), "eval.paths", dtype)
     check_memory(params, evaluation.dev_paths * 2, "eval.dev_paths", dtype)
     seed = check_seed("seed", cfg.seed)  # every seed is one the noise tells apart: the

@@ -36,6 +36,7 @@ from tqdm.auto import tqdm
 
 from oversight_rl.algorithms.base import Learner
 from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.stats import headline
 from oversight_rl.runs.stop import InterruptGuard
 from oversight_rl.training.checkpoint import save_checkpoint
 from oversight_rl.training.collector import RolloutCollector
@@ -76,8 +77,9 @@ class TrainResult:
 
 
 def dev_value(summary: dict[str, dict]) -> float:
-    """The selection criterion: the equal-weight mean of the starts' mean objectives."""
-    return sum(s["objective"]["mean"] for s in summary.values()) / len(summary)
+    """The selection criterion: the equal-weight mean of the starts' mean objectives (a
+    network's total objective)."""
+    return sum(headline(s)["objective"]["mean"] for s in summary.values()) / len(summary)
 
 
 class Trainer:
@@ -327,6 +329,7 @@ class Trainer:
         record = {"transitions": s.transitions, "value": value}
         metrics = {"eval/objective": value}
         for start, stats in summary.items():
+            stats = headline(stats)
             record[start] = stats["objective"]["mean"]
             metrics[f"eval/objective_{start}"] = stats["objective"]["mean"]
             metrics[f"eval/human_time_pct_{start}"] = stats["human_time_pct"]["mean"]

@@ -15,7 +15,8 @@ from omegaconf import OmegaConf
 from oversight_rl.analysis import report
 from oversight_rl.common.files import write_json
 from oversight_rl.envs.factory import EnvSpec
-from oversight_rl.evaluation.evaluator import Evaluator
+from oversight_rl.evaluation.evaluator import Evaluator, NetworkEvaluator
+from oversight_rl.evaluation.stats import format_network_table, headline
 from oversight_rl.evaluation.summary import read_summary
 from oversight_rl.runs.record import method_of
 from oversight_rl.training.checkpoint import load_policy
@@ -64,7 +65,9 @@ def final_report(
         "progress": settings.eval.progress and settings.progress,  # progress=false: no bars
     }
     policy = load_policy(result.best_checkpoint)
-    evaluator = Evaluator(spec, filters=policy.filters, **common)
+    network = "single" not in policy.envs
+    evaluator_class = NetworkEvaluator if network else Evaluator
+    evaluator = evaluator_class(spec, filters=policy.filters, **common)
     with torch.random.fork_rng(devices=[]):
         records = evaluator.run(policy)
     summary = evaluator.summarise(records)
@@ -74,7 +77,7 @@ def final_report(
     benchmarks = {}
     for name in settings.report.benchmarks:
         bench = benchmark_policy(name)
-        bench_eval = Evaluator(spec, filters=True, **common)
+        bench_eval = evaluator_class(spec, filters=True, **common)
         benchmarks[BENCHMARKS[name]] = bench_eval.summarise(bench_eval.run(bench))
     write_json(run_dir / "benchmarks.json", benchmarks)
     results.update(benchmarks)
@@ -82,6 +85,14 @@ def final_report(
         other = Path(other)
         results[method_of(other, "report.compare")] = read_summary(other, "report.compare")
 
+    if network:  # the tables read a network's headline statistics; its own tables follow
+        details = format_network_table({f"{m} / {report.START_LABELS[s]}": v
+                                        for m, summary in results.items()
+                                        for s, v in summary.items()})
+        results = {m: {s: headline(v) for s, v in summary.items()}
+                   for m, summary in results.items()}
+    else:
+        details = report.detail_table(results)
     state = result.state
     dev = state.dev_history
     selection = {policy.name: {
@@ -108,14 +119,19 @@ def final_report(
         "",
         "## All statistics",
         "",
-        report.detail_table(results),
+        details,
         *(["", "## Development curve", "", report.selection_table(selection)] if dev else []),
     ]
     if settings.report.figures:
         figures = run_dir / "figures"
-        report.plot_method_comparison(results, figures / "method_comparison.png")
+        report.plot_method_comparison(
+            results, figures / "method_comparison.png",
+            report.NETWORK_COMPARISON if network else report.COMPARISON,
+        )
         if dev:
             report.plot_development_curves(selection, figures / "development_curve.png")
+    if settings.report.figures and not network:  # one agent's path, drawn
+        figures = run_dir / "figures"
         traces = report.trace_paths(
             policy,
             spec,

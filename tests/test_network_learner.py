@@ -1,0 +1,217 @@
+"""The network learner (docs/model.md section 7.6): its networks pool over the agents by
+definition, relabelling the agents permutes the actions and leaves the value unchanged, the
+joint log-density and the network reward are the agents' sums, and a network run lives like
+every training run (SIGTERM, ``resume=auto``, the same results as a run never stopped); the
+commands refuse a network checkpoint where one agent is meant, and the reverse."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_module
+from tensordict import TensorDict
+from torch.distributions import Normal
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from oversight_rl.algorithms.network_ppo import NetworkPPO
+from oversight_rl.algorithms.ppo import PPOConfig
+from oversight_rl.app.store import register_configs
+from oversight_rl.models.actor_critic import ModelConfig
+from oversight_rl.models.network import OthersSummary
+from oversight_rl.training.config import check_train_config
+from oversight_rl.training.run import train
+
+register_configs()
+ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+ENV.pop("HYDRA_FULL_ERROR", None)
+HIGH = (1.0, 1.0, 4.0)
+N = 4
+NET = ["algo=network_hawkes_ppo", "env.agents=2", "experiment=smoke", "progress=false",
+       "threads=1", "checkpoint_interval=2048"]
+
+
+def _compose(overrides: list[str]):
+    with initialize_config_module(config_module="oversight_rl.conf", version_base="1.3"):
+        return compose(config_name="train", overrides=overrides)
+
+
+def _learner(seed: int = 0) -> NetworkPPO:
+    """A network learner whose parameters are moved off their initialisation (the actor's
+    output layer starts near zero, which would make every comparison below loose)."""
+    torch.manual_seed(seed)
+    learner = NetworkPPO(PPOConfig(learner="network_ppo"), ModelConfig(hidden=[16, 16]), 46, HIGH)
+    g = torch.Generator().manual_seed(seed + 1)
+    with torch.no_grad():
+        for p in [*learner.actor.parameters(), *learner.critic.parameters()]:
+            p.add_(0.3 * torch.randn(p.shape, generator=g))
+    return learner
+
+
+def _state(seed: int = 2, paths: int = 5) -> TensorDict:
+    """Random observations of ``N`` agents, mixed regimes, a free-supervisor count per path."""
+    g = torch.Generator().manual_seed(seed)
+    agents = TensorDict(
+        observation=torch.randn(paths, N, 46, generator=g),
+        regime=torch.randint(0, 2, (paths, N, 1), generator=g),
+        batch_size=[paths, N],
+    )
+    free = torch.randint(0, 2, (paths, 1), generator=g).float()
+    return TensorDict({"agents": agents, "free_supervisors": free}, batch_size=[paths])
+
+
+def _act(learner: NetworkPPO, td: TensorDict) -> TensorDict:
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        return learner.collection_policy(td.clone())
+
+
+def test_others_summary_is_the_mean_and_max_over_the_other_agents():
+    """By definition on asymmetric encodings: agent i's summary is the mean and the max of
+    ``h_j`` over ``j != i`` (its own encoding excluded); a single agent gets zeros."""
+    g = torch.Generator().manual_seed(0)
+    h = torch.randn(3, N, 5, generator=g)
+    out = OthersSummary()(h)
+    for i in range(N):
+        others = h[:, [j for j in range(N) if j != i]]
+        torch.testing.assert_close(out[:, i, :5], others.mean(1))
+        torch.testing.assert_close(out[:, i, 5:], others.amax(1))
+    assert torch.equal(OthersSummary()(h[:, :1]), torch.zeros(3, 1, 10))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_relabelling_the_agents_permutes_the_actions_and_keeps_the_value(seed):
+    """A random permutation of the agents' observations and regimes permutes the deterministic
+    controls and the Gaussian's parameters the same way and leaves the critic's value of the
+    network state unchanged (float32 rounding); the agents' controls differ, so the check is
+    not met by a policy that gives every agent the same controls."""
+    learner = _learner(seed)
+    td = _state(seed + 2)
+    perm = torch.randperm(N, generator=torch.Generator().manual_seed(seed))
+    moved = td.clone()
+    moved["agents"] = td["agents"][:, perm]
+    out, out_moved = _act(learner, td), _act(learner, moved)
+    for key in (("agents", "action"), "loc", "scale"):
+        torch.testing.assert_close(out_moved[key], out[key][:, perm], rtol=1e-5, atol=1e-6)
+    assert (out["agents", "action"][:, 0] - out["agents", "action"][:, 1]).abs().max() > 1e-2
+    with torch.no_grad():
+        torch.testing.assert_close(learner.critic_value(moved), learner.critic_value(td),
+                                   rtol=1e-5, atol=1e-6)
+
+
+def test_an_agent_sees_the_others_and_the_free_supervisors():
+    """Agent 0's controls change when only agent 3's observation changes, or only the number
+    of free supervisors: the summary and the supervisor count reach the actor."""
+    learner = _learner()
+    td = _state()
+    base = _act(learner, td)["agents", "action"][:, 0]
+    other = td.clone()
+    other["agents", "observation"][:, 3] += 1.0
+    free = td.clone()
+    free["free_supervisors"] = 1.0 - td["free_supervisors"]
+    for changed in (other, free):
+        assert (_act(learner, changed)["agents", "action"][:, 0] - base).abs().max() > 1e-3
+
+
+def test_the_joint_log_density_is_the_sum_over_agents_and_controls():
+    """``latent_log_prob`` of a sampled joint latent equals the sum of the agents' Normal
+    log-densities of their three latents (the PPO ratio is the joint action's)."""
+    learner = _learner()
+    torch.manual_seed(5)
+    with torch.no_grad():
+        out = learner.collection_policy(_state())
+    by_hand = Normal(out["loc"], out["scale"]).log_prob(out["latent"]).sum((-1, -2))
+    torch.testing.assert_close(out["latent_log_prob"], by_hand, rtol=1e-5, atol=1e-5)
+
+
+def test_the_network_reward_is_the_sum_of_the_agents_rewards():
+    """``estimate`` writes ``("next", "reward")`` = the agents' rewards summed, and its GAE
+    reads it: the scaled reward is that sum over ``reward_scale``."""
+    learner = _learner()
+    paths, decisions = 3, 4
+    td = torch.stack([_state(seed=s, paths=paths) for s in range(decisions)], dim=1)
+    g = torch.Generator().manual_seed(7)
+    td["next"] = td.clone()
+    td["next", "agents", "reward"] = torch.randn(paths, decisions, N, 1, generator=g)
+    td["next", "done"] = torch.zeros(paths, decisions, 1, dtype=torch.bool)
+    td["next", "terminated"] = td["next", "done"].clone()
+    learner.estimate(td)
+    total = td["next", "agents", "reward"].sum(-2)
+    assert torch.equal(td["next", "reward"], total)
+    torch.testing.assert_close(td["next", "train_reward"], total / 50.0)
+
+
+def test_single_agent_learners_and_the_full_observation_are_refused_where_they_do_not_fit():
+    """One error naming the setting: a single-agent learner on a network, a network learner
+    on the full observation."""
+    with pytest.raises(ValueError, match=r"^env.agents=2 is a network; algo=hawkes_ppo"):
+        check_train_config(_compose(["env.agents=2", "experiment=smoke"]))
+    with pytest.raises(ValueError, match=r"^env.observation=full is not available"):
+        check_train_config(_compose(["algo=network_hawkes_ppo", "env.observation=full",
+                                     "experiment=smoke"]))
+
+
+def _command(args: list[str]) -> list[str]:
+    return [sys.executable, "-m", *args]
+
+
+def test_a_network_run_stops_on_sigterm_resumes_and_is_refused_by_single_agent_commands(
+        tmp_path):
+    """A network run: SIGTERM leaves a resumable checkpoint, ``resume=auto`` finishes it with
+    the same summary as a run never stopped; its checkpoint is refused by the maps (one
+    agent's rule), and a single-agent checkpoint by the network evaluator."""
+    run = tmp_path / "run"
+    proc = subprocess.Popen(_command(["oversight_rl.train", *NET, f"hydra.run.dir={run}"]),
+                            cwd=tmp_path, env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not (run / "checkpoints" / "last.pt").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, (stdout + stderr)[-3000:]
+    info = json.loads((run / "run_info.json").read_text())
+    assert info["status"] == "terminated" and 0 < info["transitions"] < 8192
+    done = subprocess.run(_command(["oversight_rl.train", "resume=auto", "progress=false",
+                                    f"hydra.run.dir={run}"]),
+                          check=False, cwd=tmp_path, env=ENV, capture_output=True, text=True,
+        timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    threads = torch.get_num_threads()
+    try:
+        train(_compose(NET), tmp_path / "whole")
+    finally:
+        torch.set_num_threads(threads)
+    resumed = json.loads((run / "summary.json").read_text())
+    whole = json.loads((tmp_path / "whole" / "summary.json").read_text())
+    resumed.pop("commit", None), whole.pop("commit", None)
+    assert resumed == whole
+    assert set(resumed["ai_start"]) >= {"network", "agents"}
+
+    refused = subprocess.run(
+        _command(["oversight_rl.maps", f"checkpoint={run}", f"hydra.run.dir={tmp_path / 'm'}"]),
+        check=False, cwd=tmp_path, env=ENV, capture_output=True, text=True,
+        timeout=300)
+    assert refused.returncode != 0
+    assert refused.stderr.strip().splitlines()[-1] == (
+        "error: policy Network-Hawkes-PPO acts on a network of agents; maps draws one agent's "
+        "rule: allowed: a single-agent policy or checkpoint")
+    single = Path(__file__).resolve().parents[1] / "outputs/reports/hawkes_ppo/best.pt"
+    refused = subprocess.run(
+        _command(["oversight_rl.evaluate", f"checkpoint={single}", "env.agents=2",
+                  "eval.paths=16", f"hydra.run.dir={tmp_path / 'e'}"]),
+        check=False, cwd=tmp_path, env=ENV, capture_output=True, text=True,
+        timeout=300)
+    assert refused.returncode != 0
+    assert refused.stderr.strip().splitlines()[-1].startswith(
+        "error: policy Hawkes-PPO is a single-agent policy; allowed on a network of agents=2")
