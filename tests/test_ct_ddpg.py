@@ -142,14 +142,20 @@ def _net(module, regime: int):
 
 def _hand_loss(learner: CTDDPG, batch: TensorDict, bootstrap: str = "target",
                terminal: bool = True, past_mask: bool = False, routing: str = "own",
-               end_regime: str = "next", centred: bool = True, actor_rows: str = "valid"):
+               end_regime: str = "next", centred: bool = True, actor_rows: str = "valid",
+               centre: str = "policy", penalty: float = 0.0, clip: bool = True,
+               antithetic: bool = True):
     """``(loss_value, loss_actor)`` of docs/model.md section 7.4 by hand, one decision at a
     time. The keyword arguments select the wrong variants: ``bootstrap="online"`` (Vbar from
     the online value network), ``terminal=False`` (Vbar from the network at a terminal),
     ``past_mask=True`` (the whole drawn length, across the terminal), ``routing="first"`` (every
     decision through the first decision's regime), ``end_regime="current"`` (Vbar through the
     last decision's own regime), ``centred=False`` (``A = q(o, v)``), ``actor_rows="all"``
-    (the actor loss over the padding too); ``routing`` applies to the actor loss as well."""
+    (the actor loss over the padding too); ``routing`` applies to the actor loss as well.
+    ``centre="behaviour"`` measures the rate from ``(q(o, clip(mu + n)) + q(o, clip(mu - n))) / 2``
+    with the batch's ``behaviour_noise`` ``n`` (wrong variants: ``clip=False``,
+    ``antithetic=False`` for ``q(o, clip(mu + n))`` alone); ``centre="batch_mean"`` adds
+    ``penalty (mean_j A_j)^2`` over the segments' decisions."""
     loss = learner.loss
     mask = batch[MASK].squeeze(-1)
     drawn = batch[DRAWN][:, 0, 0]
@@ -172,7 +178,16 @@ def _hand_loss(learner: CTDDPG, batch: TensorDict, bootstrap: str = "target",
         with loss.actor_network_params.to_module(loss.actor_network):
             return torch.tanh(_net(loss.actor_network, r)(o[None])[0])
 
-    residuals, actor_terms = [], []
+    def centre_of(o, v_mu, n, r):
+        if centre != "behaviour":
+            return rate(o, v_mu, r)
+        if clip:
+            up, down = (v_mu + n).clamp(-1, 1), (v_mu - n).clamp(-1, 1)
+        else:
+            up, down = v_mu + n, v_mu - n
+        return rate(o, up, r) if not antithetic else 0.5 * (rate(o, up, r) + rate(o, down, r))
+
+    residuals, actor_terms, advantages = [], [], []
     with torch.no_grad():
         for s in range(mask.shape[0]):
             n = int(drawn[s]) if past_mask else int(mask[s].sum())
@@ -181,8 +196,10 @@ def _hand_loss(learner: CTDDPG, batch: TensorDict, bootstrap: str = "target",
             for j in range(n):
                 r = route[j]
                 taken = rate(obs[s, j], control[s, j], r)
-                centre = rate(obs[s, j], mu(obs[s, j], r), r) if centred else 0.0
-                integral = integral + reward[s, j] / SCALE - DELTA * (taken - centre)
+                noise = batch["behaviour_noise"][s, j] if centre == "behaviour" else None
+                base = centre_of(obs[s, j], mu(obs[s, j], r), noise, r) if centred else 0.0
+                advantages.append(taken - base)
+                integral = integral + reward[s, j] / SCALE - DELTA * (taken - base)
             last = n - 1
             r_end = int(nregime[s, last]) if end_regime == "next" else route[last]
             if terminal and bool(done[s, last]):
@@ -196,6 +213,8 @@ def _hand_loss(learner: CTDDPG, batch: TensorDict, bootstrap: str = "target",
                 r = int(regime[s, 0]) if routing == "first" else int(regime[s, j])
                 actor_terms.append(rate(obs[s, j], mu(obs[s, j], r), r))
     loss_value = torch.stack(residuals).square().mean()
+    if centre == "batch_mean":
+        loss_value = loss_value + penalty * torch.stack(advantages).mean().square()
     loss_actor = -DELTA * torch.stack(actor_terms).mean()
     return loss_value, loss_actor
 
@@ -363,6 +382,76 @@ def test_wrong_actor_losses_miss_the_package_value(kwargs):
     actor = learner.loss(batch.clone())["loss_actor"].detach()
     _, wrong = _hand_loss(learner, batch, **kwargs)
     assert abs(float(wrong - actor)) > 1e3 * RTOL * abs(float(actor))
+
+
+def _variant(centre: str, penalty: float = 0.0) -> tuple[CTDDPG, TensorDict]:
+    """A float64 learner with ``centre`` moved off its initialisation, and the hand batch with
+    a ``behaviour_noise`` of std 0.8 (large enough that the box clips many of the pairs)."""
+    learner = _learner(config=CTDDPGConfig(**SMALL, centre=centre, penalty=penalty),
+                       dtype=torch.float64)
+    _untie(learner)
+    batch = _segment_batch()
+    g = torch.Generator().manual_seed(9)
+    batch["behaviour_noise"] = 0.8 * torch.randn(*batch.shape, 3, generator=g,
+                                                 dtype=torch.float64)
+    return learner, batch
+
+
+@pytest.mark.parametrize("centre, penalty", [("behaviour", 0.0), ("batch_mean", 500.0)])
+def test_centred_variants_by_hand(centre, penalty):
+    """The variants' ``loss_value``: the advantage measured from the antithetic pair of the
+    behaviour noise, clipped to the box (``behaviour``), or the source's loss plus
+    ``penalty (mean_j A_j)^2`` (``batch_mean``); the actor loss is the source's in both."""
+    learner, batch = _variant(centre, penalty)
+    out = learner.loss(batch.clone())
+    loss_value, loss_actor = _hand_loss(learner, batch, centre=centre, penalty=penalty)
+    torch.testing.assert_close(out["loss_value"].detach(), loss_value, rtol=RTOL, atol=0.0)
+    torch.testing.assert_close(out["loss_actor"].detach(), loss_actor, rtol=RTOL, atol=0.0)
+    source, _ = _hand_loss(learner, batch)
+    assert abs(float(source - loss_value)) > 1e3 * RTOL * abs(float(loss_value))
+
+
+@pytest.mark.parametrize("kwargs", [{"clip": False}, {"antithetic": False}],
+                         ids=["unclipped pair", "one draw"])
+def test_wrong_behaviour_centres_miss_the_package_value(kwargs):
+    """The pair left outside the control box, or one draw instead of the antithetic pair,
+    misses the package's behaviour-centred value by more than 1e3 times the tolerance."""
+    learner, batch = _variant("behaviour")
+    value = learner.loss(batch.clone())["loss_value"].detach()
+    wrong, _ = _hand_loss(learner, batch, centre="behaviour", **kwargs)
+    assert abs(float(wrong - value)) > 1e3 * RTOL * abs(float(value))
+
+
+def test_behaviour_noise_has_the_exploration_std_and_comes_from_the_learner_generator():
+    """``gradient_step`` draws the batch's ``behaviour_noise`` as the collecting policy's
+    current std times standard normals from the learner's own generator: its sample std is
+    the exploration std within four standard errors, and a learner rebuilt from the same seed
+    draws the same noise."""
+    draws = []
+    for _ in range(2):
+        learner = _learner(config=CTDDPGConfig(**SMALL, centre="behaviour"))
+        learner.collection_policy.std = 0.3
+        batch = _segment_batch(dtype=torch.float32).repeat(8, 1)
+        learner.gradient_step(batch)
+        draws.append(batch["behaviour_noise"])
+    noise = draws[0]
+    se = 0.3 / (2 * noise.numel()) ** 0.5
+    assert abs(float(noise.std()) - 0.3) < 4 * se
+    assert abs(float(noise.mean())) < 4 * 0.3 / noise.numel() ** 0.5
+    assert torch.equal(draws[0], draws[1])
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"centre": "mean"}, "algo.centre"),
+    ({"centre": "batch_mean"}, "algo.penalty"),
+    ({"centre": "batch_mean", "penalty": -1.0}, "algo.penalty"),
+    ({"centre": "behaviour", "penalty": 1.0}, "algo.penalty"),
+])
+def test_bad_centre_settings_name_the_field(kwargs, field):
+    """An unknown centre, a batch-mean centre without a positive penalty, or a penalty that
+    its centre would ignore: one error naming the field."""
+    with pytest.raises(ValueError, match=f"^{field}="):
+        CTDDPGConfig(**kwargs)
 
 
 def test_padding_after_the_mask_does_not_change_the_loss():
