@@ -1,7 +1,8 @@
 """The network learner (docs/model.md section 7.6): its networks pool over the agents by
 definition, relabelling the agents permutes the actions and leaves the value unchanged, the
 joint log-density and the network reward are the agents' sums, and a network run lives like
-every training run (SIGTERM, ``resume=auto``, the same results as a run never stopped); the
+every training run (SIGTERM, ``resume=auto``, the same results and paths as a run never
+stopped, ``paths.csv`` on the final evaluation's seed); the
 commands refuse a network checkpoint where one agent is meant, and the reverse."""
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from oversight_rl.algorithms.network_ppo import NetworkPPO
 from oversight_rl.algorithms.ppo import PPOConfig
 from oversight_rl.app.store import register_configs
+from oversight_rl.evaluation.paths import read_paths
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.network import OthersSummary
 from oversight_rl.training.config import check_train_config
@@ -35,7 +37,7 @@ ENV.pop("HYDRA_FULL_ERROR", None)
 HIGH = (1.0, 1.0, 4.0)
 N = 4
 NET = ["algo=network_hawkes_ppo", "env.agents=2", "experiment=smoke", "progress=false",
-       "threads=1", "checkpoint_interval=2048"]
+       "threads=1", "checkpoint_interval=2048", "eval.save_paths=true"]
 
 
 def _compose(overrides: list[str]):
@@ -197,6 +199,9 @@ def test_a_network_run_stops_on_sigterm_resumes_and_is_refused_by_single_agent_c
     resumed.pop("commit", None), whole.pop("commit", None)
     assert resumed == whole
     assert set(resumed["ai_start"]) >= {"network", "agents"}
+    # the final evaluation's paths: eval.seed's (2024), not the training seed's (0)
+    assert read_paths(run)["seed"] == 2024
+    assert (run / "paths.csv").read_text() == (tmp_path / "whole" / "paths.csv").read_text()
 
     refused = subprocess.run(
         _command(["oversight_rl.maps", f"checkpoint={run}", f"hydra.run.dir={tmp_path / 'm'}"]),

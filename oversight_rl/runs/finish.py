@@ -25,6 +25,7 @@ def finish(
     configuration: str,
     title: str | None = None,
     paths: dict[str, dict] | None = None,
+    paths_seed: int | None = None,
     **info,
 ) -> dict:
     """Write the run's results and its record; returns the run's status.
@@ -39,13 +40,15 @@ def finish(
         configuration: the sensitivity configuration of its parameters.
         title: the first line of ``table.md``, if any.
         paths: the evaluator's records, to write as ``paths.csv`` (``eval.save_paths``).
+        paths_seed: the common-noise seed of ``paths`` (default ``seed``; a training run
+            records its training seed, its paths are those of ``eval.seed``).
         info: further fields of ``run_info.json`` (``wall_time_s`` is logged).
 
     Raises:
         InvalidRunError: for an invalid run, once everything is written.
     """
     if paths is not None:
-        write_paths(run_dir, paths, seed)
+        write_paths(run_dir, paths, seed if paths_seed is None else paths_seed)
     status = write_summary(run_dir, summary, max_invalid_fraction, method=method,
                            configuration=configuration, commit=git_commit())
     head = [title, ""] if title else []

@@ -112,7 +112,8 @@ def train(cfg: DictConfig, run_dir: Path, overrides: list[str] | None = None) ->
             info["wall_time_s"] = time.perf_counter() - wall0
             finish(run_dir, final.summary, settings.eval.max_invalid_fraction, final.table,
                    title=final.title, seed=settings.seed, training_seconds=seconds,
-                   paths=final.records if settings.eval.save_paths else None, **info)
+                   paths=final.records if settings.eval.save_paths else None,
+                   paths_seed=settings.eval.seed, **info)
             return final.summary
         except KeyboardInterrupt as err:
             if isinstance(err, RunInterrupted):
