@@ -27,7 +27,7 @@ LAYER = re.compile(r"^(?P<net>.*)\.(?P<index>\d+)\.weight$")
 
 def _learner(name: str, seed: int = 0) -> Learner:
     torch.manual_seed(seed)
-    return make_learner({"learner": name}, {}, 46, HIGH, ModelParams())
+    return make_learner({"learner": name}, {}, 46, HIGH, ModelParams(), agents=3)
 
 
 def _weights(learner: Learner) -> dict[str, list[torch.Tensor]]:

@@ -1,9 +1,13 @@
-"""The network learner (docs/model.md section 7.6): its networks pool over the agents by
-definition, relabelling the agents permutes the actions and leaves the value unchanged, the
-joint log-density and the network reward are the agents' sums, and a network run lives like
-every training run (SIGTERM, ``resume=auto``, the same results and paths as a run never
-stopped, ``paths.csv`` on the final evaluation's seed); the
-commands refuse a network checkpoint where one agent is meant, and the reverse."""
+"""The network learners (docs/model.md sections 7.6, 7.7).
+
+Network Hawkes-PPO: its networks pool over the agents by definition, relabelling the agents
+permutes the actions and leaves the value unchanged, the joint log-density and the network
+reward are the agents' sums, and a network run lives like every training run (SIGTERM,
+``resume=auto``, the same results and paths as a run never stopped, ``paths.csv`` on the final
+evaluation's seed); the commands refuse a network checkpoint where one agent is meant, and the
+reverse. MAPPO and IPPO: local shared actors (relabelling permutes the actions), a local critic
+that permutes or a centralised one that is the same for every agent, and the network's or each
+agent's reward."""
 
 from __future__ import annotations
 
@@ -22,6 +26,7 @@ from tensordict import TensorDict
 from torch.distributions import Normal
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from oversight_rl.algorithms.marl_ppo import MARLPPO, MARLPPOConfig
 from oversight_rl.algorithms.network_ppo import NetworkPPO
 from oversight_rl.algorithms.ppo import PPOConfig
 from oversight_rl.app.store import register_configs
@@ -220,3 +225,65 @@ def test_a_network_run_stops_on_sigterm_resumes_and_is_refused_by_single_agent_c
     assert refused.returncode != 0
     assert refused.stderr.strip().splitlines()[-1].startswith(
         "error: policy Hawkes-PPO is a single-agent policy; allowed on a network of agents=2")
+
+
+# ---------------------------------------------------------------------------------- MAPPO, IPPO
+def _marl(critic: str, seed: int = 0) -> MARLPPO:
+    """MAPPO (``centralised``) or IPPO (``local``) on ``N`` agents, moved off its start."""
+    torch.manual_seed(seed)
+    learner = MARLPPO(MARLPPOConfig(critic=critic), ModelConfig(hidden=[16, 16]), 46, HIGH,
+                      agents=N)
+    g = torch.Generator().manual_seed(seed + 1)
+    with torch.no_grad():
+        for p in [*learner.actor.parameters(), *learner.critic.parameters()]:
+            p.add_(0.3 * torch.randn(p.shape, generator=g))
+    return learner
+
+
+@pytest.mark.parametrize("critic", ["centralised", "local"])
+def test_marl_actors_are_local_and_relabelling_permutes_their_actions(critic):
+    """The shared local actor: agent i's controls depend on its own input only (changing agent
+    3's observation leaves agents 0-2 unchanged), so relabelling permutes the actions. The
+    local critic's values permute with the agents; the centralised one gives every agent the
+    same value, the network's, read from the inputs in agent order."""
+    learner = _marl(critic)
+    td = _state()
+    perm = torch.randperm(N, generator=torch.Generator().manual_seed(3))
+    moved = td.clone()
+    moved["agents"] = td["agents"][:, perm]
+    out, out_moved = _act(learner, td), _act(learner, moved)
+    torch.testing.assert_close(out_moved["agents", "action"], out["agents", "action"][:, perm],
+                               rtol=1e-5, atol=1e-6)
+    other = td.clone()
+    other["agents", "observation"][:, 3] += 1.0
+    torch.testing.assert_close(_act(learner, other)["agents", "action"][:, :3],
+                               out["agents", "action"][:, :3])
+    with torch.no_grad():
+        value, value_moved = learner.critic_value(td), learner.critic_value(moved)
+    if critic == "local":
+        torch.testing.assert_close(value_moved, value[:, perm], rtol=1e-5, atol=1e-6)
+    else:
+        assert torch.equal(value, value[:, :1].expand_as(value))
+
+
+@pytest.mark.parametrize("critic", ["centralised", "local"])
+def test_marl_rewards_are_the_networks_or_each_agents_own(critic):
+    """``estimate``: under MAPPO every agent's training reward is the network's (the agents'
+    sum) over ``reward_scale``, under IPPO its own; the path's done flags stand beside every
+    agent, and each agent gets its own advantage."""
+    learner = _marl(critic)
+    paths, decisions = 3, 4
+    td = torch.stack([_state(seed=s, paths=paths) for s in range(decisions)], dim=1)
+    g = torch.Generator().manual_seed(7)
+    td["next"] = td.clone()
+    td["next", "agents", "reward"] = torch.randn(paths, decisions, N, 1, generator=g)
+    td["next", "done"] = torch.zeros(paths, decisions, 1, dtype=torch.bool)
+    td["next", "done"][:, -1] = True
+    td["next", "terminated"] = td["next", "done"].clone()
+    learner.estimate(td)
+    own = td["next", "agents", "reward"]
+    expected = own.sum(-2, keepdim=True).expand_as(own) if critic == "centralised" else own
+    torch.testing.assert_close(td["next", "agents", "train_reward"], expected / 50.0)
+    assert torch.equal(td["next", "agents", "done"], td["next", "done"][..., None, :].expand(
+        paths, decisions, N, 1))
+    assert td["agents", "advantage"].shape == (paths, decisions, N, 1)

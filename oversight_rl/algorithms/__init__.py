@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 from oversight_rl.algorithms.base import AlgoConfig, Learner
 from oversight_rl.algorithms.ct_ddpg import CTDDPG, CTDDPGConfig
 from oversight_rl.algorithms.ddpg import DDPG, DDPGConfig
+from oversight_rl.algorithms.marl_ppo import MARLPPO, MARLPPOConfig
 from oversight_rl.algorithms.network_ppo import NetworkPPO
 from oversight_rl.algorithms.ppo import PPO, PPOConfig
 from oversight_rl.algorithms.sac import SAC, SACConfig
@@ -21,15 +22,20 @@ LEARNERS = {
     "ddpg": (DDPGConfig, DDPG),
     "ct_ddpg": (CTDDPGConfig, CTDDPG),
     "network_ppo": (PPOConfig, NetworkPPO),
+    "marl_ppo": (MARLPPOConfig, MARLPPO),
 }
+
+
+def _entry(algo: Mapping | object) -> tuple[type[AlgoConfig], type[Learner]]:
+    name = algo.get("learner", "ppo") if isinstance(algo, Mapping) else algo.learner
+    if name not in LEARNERS:
+        raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
+    return LEARNERS[name]
 
 
 def learner_class(algo: Mapping | object) -> type[Learner]:
     """The learner class that ``algo.learner`` names (``ValueError`` for an unknown name)."""
-    name = algo.get("learner", "ppo") if isinstance(algo, Mapping) else algo.learner
-    if name not in LEARNERS:
-        raise ValueError(f"algo.learner={name!r} is unknown; allowed: {sorted(LEARNERS)}")
-    return LEARNERS[name][1]
+    return _entry(algo)[1]
 
 
 def make_learner(
@@ -38,20 +44,23 @@ def make_learner(
     observation_dim: int,
     control_high: Sequence[float],
     params: ModelParams | None = None,
+    agents: int = 1,
 ) -> Learner:
     """The learner that ``algo.learner`` names, built from plain or Hydra configs.
 
     ``params`` (the model parameters, baseline if None) reaches the learners whose class sets
-    ``uses_params`` (CT-DDPG's value network knows the terminal payoff and the horizon).
+    ``uses_params`` (CT-DDPG's value network knows the terminal payoff and the horizon);
+    ``agents`` (the network's ``N``) those that set ``uses_agents`` (MAPPO, IPPO).
 
     Examples:
         >>> learner = make_learner({"learner": "ppo", "filters": False}, {}, 46, (1.0, 1.0, 4.0))
         >>> learner.filters
         False
     """
-    cls = learner_class(algo)
-    schema = next(schema for schema, c in LEARNERS.values() if c is cls)
+    schema, cls = _entry(algo)
     extra = {"params": params} if cls.uses_params else {}
+    if cls.uses_agents:
+        extra["agents"] = agents
     return cls(
         structured(schema, algo, "algo"),
         structured(ModelConfig, model, "model"),
@@ -65,12 +74,14 @@ __all__ = [
     "CTDDPG",
     "DDPG",
     "LEARNERS",
+    "MARLPPO",
     "PPO",
     "SAC",
     "AlgoConfig",
     "CTDDPGConfig",
     "DDPGConfig",
     "Learner",
+    "MARLPPOConfig",
     "NetworkPPO",
     "PPOConfig",
     "SACConfig",

@@ -83,6 +83,8 @@ class Learner(ABC):
             value network knows the terminal payoff and the horizon).
         rollout_keys: the root keys of a transition the learner needs (``("next", ...)`` entries
             included); the collector keeps only these.
+        uses_agents: True if the constructor takes the network's number of agents as
+            ``agents`` (its networks are built for that many).
         envs: the env it learns on: ``("single",)`` (one agent) or ``("network",)`` (the
             network env, whose per-agent entries live under ``"agents"``).
 
@@ -96,6 +98,7 @@ class Learner(ABC):
 
     on_policy: ClassVar[bool]
     uses_params: ClassVar[bool] = False
+    uses_agents: ClassVar[bool] = False
     rollout_keys: ClassVar[tuple]
     envs: ClassVar[tuple[str, ...]] = ("single",)
     config: AlgoConfig

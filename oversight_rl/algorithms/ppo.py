@@ -24,6 +24,7 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 from tensordict import TensorDictBase
@@ -106,6 +107,8 @@ class PPO(Learner):
 
     on_policy = True
     loss_keys = LOSS_KEYS  # what a minibatch holds
+    # ClipPPOLoss's keys besides its defaults
+    loss_tensor_keys: ClassVar[dict] = {"reward": TRAIN_REWARD}
     rollout_keys = (
         "observation",
         "regime",
@@ -151,13 +154,13 @@ class PPO(Learner):
             normalize_advantage=False,  # standardised once over the whole rollout instead
             functional=False,
         )
-        self.loss.set_keys(reward=TRAIN_REWARD)
+        self.loss.set_keys(**self.loss_tensor_keys)
         # deactivate_vmap: the routed critic selects rows by regime, which vmap cannot batch
         self.loss.make_value_estimator(
             ValueEstimators.GAE,
             gamma=config.gamma,
             lmbda=config.lmbda,
-            time_dim=-1,
+            time_dim=1,  # a rollout is [envs, decisions] (and per agent [envs, decisions, N])
             deactivate_vmap=True,
         )
         self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
@@ -235,7 +238,7 @@ class PPO(Learner):
                 self.actor_optim.step()
                 self.critic_optim.step()
                 for key in LOSS_METRICS:
-                    sums[key] += float(out[key].detach())
+                    sums[key] += float(out[key].detach().mean())  # per agent: their mean
                 steps += 1
         metrics = {k: v / steps for k, v in sums.items()}
         raw, target = rollout.get("raw_advantage"), rollout.get("value_target")

@@ -32,7 +32,7 @@ def build(
     key = (GROUP, "observation") if network else "observation"
     observation_dim = int(env.observation_spec[key].shape[-1])
     learner = make_learner(settings.algo, settings.model, observation_dim, control_high(params),
-                           params)
+                           params, agents=spec.network.agents)
     collector = RolloutCollector(
         env, learner.collection_policy, settings.algo.rollout_decisions, learner.rollout_keys
     )

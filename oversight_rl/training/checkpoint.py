@@ -65,9 +65,10 @@ def load_policy(checkpoint_path: Path | str, name: str | None = None) -> Determi
     """
     state = load_checkpoint(resolve_checkpoint(checkpoint_path, "best.pt"))
     cfg = state["config"]
+    env = structured(EnvConfig, cfg["env"], "env")
     learner = make_learner(
         cfg["algo"], cfg["model"], state["observation_dim"], state["control_high"],
-        structured(EnvConfig, cfg["env"], "env").params,
+        env.params, agents=env.agents,
     )
     learner.load_state_dict(state["learner"])
     policy = learner.deploy_policy()

@@ -180,7 +180,8 @@ def check_env_fits_learner(name: str, learner: type, env: EnvConfig) -> int:
     if not network and env.agents > 1:
         raise ValueError(
             f"env.agents={env.agents} is a network; algo={name} learns one agent; allowed: "
-            "env.agents=1, or a network learner (algo=network_hawkes_ppo)"
+            "env.agents=1, or a network learner (algo=network_hawkes_ppo, hawkes_mappo, mappo, "
+            "hawkes_ippo, ippo)"
         )
     if network and env.observation != "public":
         raise ValueError(
