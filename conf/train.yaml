@@ -1,4 +1,5 @@
-# python -m oversight_rl.train [algo=hawkes_ppo|ppo|hawkes_sac|sac|hawkes_ddpg|ddpg] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
+# python -m oversight_rl.train [algo=hawkes_ppo|ppo|hawkes_sac|sac|hawkes_ddpg|ddpg|...] [experiment=paper|smoke] [logger=csv|wandb|tensorboard]
+#   algo=network_hawkes_ppo|hawkes_mappo|mappo|hawkes_ippo|ippo env=network: a network of agents
 #   resume=<run folder>   continue an interrupted run where its last checkpoint stopped
 #   resume=auto           (with a fixed hydra.sweep.dir) continue, skip or start each job
 defaults:
