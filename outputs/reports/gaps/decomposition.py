@@ -14,10 +14,11 @@ eager, threads=1), path by path (docs/model.md section 8):
 
 and for the full-information learner, which sees what the oracle sees, learning = its gap.
 
-The rule and the full-information learner are also evaluated in the exact power-law world for
-their kernel term. Writes decomposition.csv (columns method, start, term, mean, ci_low,
-ci_high; term one of kernel, information, learning, value_mixture, value_power_law),
-decomposition.md and decomposition.png beside this file.
+The rows that kernel.csv lacks (the rule, the full-information learner, the anchored CT-DDPG
+variants) are also evaluated in the exact power-law world for their kernel term. Writes
+decomposition.csv (columns method, start, term, mean, ci_low, ci_high; term one of kernel,
+information, learning, value_mixture, value_power_law), decomposition.md and decomposition.png
+beside this file.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ from oversight_rl.training.checkpoint import load_policy
 HERE = Path(__file__).resolve().parent
 REPORTS = HERE.parent
 LEARNERS = ["hawkes_ppo", "ppo", "hawkes_sac", "sac", "hawkes_ddpg", "ddpg", "hawkes_ct_ddpg",
-            "ct_ddpg"]
+            "ct_ddpg", "hawkes_ct_ddpg_anchored", "ct_ddpg_anchored"]
 SEED = 2024
 COLUMNS = ["method", "start", "term", "mean", "ci_low", "ci_high"]
 
@@ -82,7 +83,8 @@ def main() -> None:
     kernel_rows = list(csv.DictReader((HERE / "kernel.csv").open()))
     rows = [{k: (float(v) if k in COLUMNS[3:] else v) for k, v in r.items()} for r in kernel_rows
             if r["method"] in methods]
-    for label in ("Rule", full.label):  # their kernel terms (the committed rows: kernel.csv)
+    in_kernel_csv = {row["method"] for row in kernel_rows}
+    for label in [m for m in methods if m not in in_kernel_csv]:  # the rows kernel.csv lacks
         policy, observation = methods[label]
         exact = records_of(policy, args.paths, observation, "power_law")
         kernel = paired_contrast(exact, records[label])
@@ -93,11 +95,10 @@ def main() -> None:
                      _row(label, start, "kernel", kernel[start])]
     oracle, hppo, seen = records["Oracle"], records["Hawkes-PPO"], records[full.label]
     information = paired_contrast(seen, hppo)
-    committed = {row["method"] for row in kernel_rows}
     for label, mine in records.items():
         for start in sorted(mine):
             r = mine[start]
-            if label not in committed:
+            if label not in in_kernel_csv:
                 rows.append(_row(label, start, "value_mixture",
                                  mean_interval(r["objective"][~r["invalid"]])))
             if label == "Oracle":
