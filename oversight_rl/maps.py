@@ -36,8 +36,9 @@ from pathlib import Path
 from hydra.utils import instantiate
 from omegaconf import DictConfig
 
-from oversight_rl.analysis.map_figures import plot_map, plot_shortfall
+from oversight_rl.analysis.map_figures import plot_map, plot_network_maps, plot_shortfall
 from oversight_rl.analysis.maps import (
+    NONE,
     REGIMES,
     DelegationMap,
     MapConfig,
@@ -46,14 +47,15 @@ from oversight_rl.analysis.maps import (
     map_rows,
     rule_rows,
 )
+from oversight_rl.analysis.network_maps import network_map
 from oversight_rl.analysis.shortfall import LoadRecorder, Shortfall, decision_rows, shortfall
 from oversight_rl.app.command import hydra_command
 from oversight_rl.common.checks import structured
 from oversight_rl.common.files import write_csv, write_json
 from oversight_rl.envs.factory import EnvConfig, EnvSpec
 from oversight_rl.envs.policy import as_policy
-from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator
-from oversight_rl.evaluation.stats import format_table
+from oversight_rl.evaluation.evaluator import EvalConfig, Evaluator, NetworkEvaluator
+from oversight_rl.evaluation.stats import format_network_table, format_table
 from oversight_rl.physics.configurations import configuration_label
 from oversight_rl.physics.params import ModelParams
 from oversight_rl.physics.regimes import AI, HUMAN
@@ -128,10 +130,7 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
     else:
         policy = as_policy(instantiate(cfg.policy))
     if "single" not in policy.envs:
-        raise ValueError(
-            f"policy {policy!r} acts on a network of agents; maps draws one agent's rule: "
-            "allowed: a single-agent policy or checkpoint"
-        )
+        return network_maps(cfg, run_dir, policy, spec, grid, settings)
     policy.check_params(spec.params)  # its settings against the model's, before any map
     oracle = None
     if cfg.get("oracle"):
@@ -183,6 +182,67 @@ def maps(cfg: DictConfig, run_dir: Path) -> dict:
            title=f"Delegation maps: {' beside '.join(m.name for m in found)}",
            paths=records if settings.save_paths else None)
     return summary
+
+
+def network_maps(cfg: DictConfig, run_dir: Path, policy, spec: EnvSpec, grid: MapConfig,
+                 settings: EvalConfig) -> dict:
+    """A network policy's maps (beside the index policy of ``oracle=``: docs/model.md section
+    11.9): the rule table, network_rules.csv and the figure; the policy evaluated on the
+    common-noise paths of the network."""
+    if spec.network.agents < 2:
+        raise ValueError(
+            f"policy {policy!r} acts on a network of agents; its maps need one: allowed: "
+            "env=network env.agents >= 2"
+        )
+    evaluator = NetworkEvaluator(spec, paths=settings.paths, seed=settings.seed,
+                                 starts=list(settings.starts), filters=policy.filters,
+                                 progress=settings.progress)
+    evaluator.check_policy(policy)
+    policies = [policy]
+    if cfg.get("oracle"):
+        from oversight_rl.dgm.index import index  # the DGM stack only if needed
+
+        beside = index(cfg.oracle)
+        beside.check_network(spec.network, spec.params)
+        policies.append(beside)
+    announce(run_dir, f"maps {policy!r}")
+    began = time.perf_counter()
+    found = [network_map(p, spec, grid) for p in policies]
+    run_dir.mkdir(parents=True, exist_ok=True)
+    rows = [r for m in found for r in m.rule_rows()]
+    write_csv(run_dir / "network_rules.csv", rows)
+    plot_network_maps(found, run_dir / "figures" / "network_maps.png")
+    rules = network_rule_table(rows)
+    log.info("network take-over and hand-back rules (nu > %.3f):\n%s", grid.threshold, rules)
+    records = evaluator.run(policy)
+    summary = evaluator.summarise(records)
+    table = format_network_table({f"{policy!r} / {s}": v for s, v in summary.items()})
+    finish(run_dir, summary, settings.max_invalid_fraction, f"{rules}\n\n{table}",
+           seed=settings.seed, method=found[0].name,
+           configuration=configuration_label(spec.params),
+           wall_time_s=time.perf_counter() - began,
+           title=f"Network delegation maps: {' beside '.join(m.name for m in found)}",
+           paths=records if settings.save_paths else None)
+    return summary
+
+
+def network_rule_table(rows: list[dict]) -> str:
+    """The rules as markdown: per policy, time and busy flag, the take-over and hand-back
+    thresholds for each neighbours' load (``-`` where no load of the grid reaches them)."""
+    loads = sorted({r["neighbour_load"] for r in rows})
+    lines = ["| policy | t | supervisor busy elsewhere | rule | "
+             + " | ".join(f"k'={k}" for k in loads) + " |",
+             "| --- | --- | --- | --- |" + " --- |" * len(loads)]
+    keys = dict.fromkeys((r["policy"], r["t"], r["busy_elsewhere"]) for r in rows)
+    for name, t, busy in keys:
+        mine = {r["neighbour_load"]: r for r in rows
+                if (r["policy"], r["t"], r["busy_elsewhere"]) == (name, t, busy)}
+        for rule, label in (("take_back_at", "take over at own k >="),
+                            ("hand_back_at", "hand back at own k <=")):
+            cells = [str(mine[k][rule]) if mine[k][rule] != NONE else "-" for k in loads]
+            lines.append(f"| {name} | {t:g} | {'yes' if busy else 'no'} | {label} | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 main = hydra_command("maps", maps)

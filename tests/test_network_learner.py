@@ -29,10 +29,16 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from oversight_rl.algorithms.marl_ppo import MARLPPO, MARLPPOConfig
 from oversight_rl.algorithms.network_ppo import NetworkPPO
 from oversight_rl.algorithms.ppo import PPOConfig
+from oversight_rl.analysis.maps import NONE, MapConfig
+from oversight_rl.analysis.network_maps import network_map
 from oversight_rl.app.store import register_configs
+from oversight_rl.envs.factory import EnvSpec
+from oversight_rl.envs.policy import Policy
 from oversight_rl.evaluation.paths import read_paths
 from oversight_rl.models.actor_critic import ModelConfig
 from oversight_rl.models.network import OthersSummary
+from oversight_rl.physics.network import Network
+from oversight_rl.physics.regimes import HUMAN
 from oversight_rl.training.config import check_train_config
 from oversight_rl.training.run import train
 
@@ -214,8 +220,15 @@ def test_a_network_run_stops_on_sigterm_resumes_and_is_refused_by_single_agent_c
         timeout=300)
     assert refused.returncode != 0
     assert refused.stderr.strip().splitlines()[-1] == (
-        "error: policy Network-Hawkes-PPO acts on a network of agents; maps draws one agent's "
-        "rule: allowed: a single-agent policy or checkpoint")
+        "error: policy Network-Hawkes-PPO acts on a network of agents; its maps need one: "
+        "allowed: env=network env.agents >= 2")
+    drawn = subprocess.run(
+        _command(["oversight_rl.maps", f"checkpoint={run}", "env=network", "env.agents=2",
+                  "eval.paths=16", "eval.progress=false", f"hydra.run.dir={tmp_path / 'n'}"]),
+        check=False, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=300)
+    assert drawn.returncode == 0, drawn.stderr[-3000:]
+    for name in ("network_rules.csv", "figures/network_maps.png", "summary.json"):
+        assert (tmp_path / "n" / name).is_file(), name
     single = Path(__file__).resolve().parents[1] / "outputs/reports/hawkes_ppo/best.pt"
     refused = subprocess.run(
         _command(["oversight_rl.evaluate", f"checkpoint={single}", "env.agents=2",
@@ -287,3 +300,37 @@ def test_marl_rewards_are_the_networks_or_each_agents_own(critic):
     assert torch.equal(td["next", "agents", "done"], td["next", "done"][..., None, :].expand(
         paths, decisions, N, 1))
     assert td["agents", "advantage"].shape == (paths, decisions, N, 1)
+
+
+# ---------------------------------------------------------------------------------- network maps
+class _TakesOverWhenWorse(Policy):
+    """Agent i takes over at ``nu_max`` iff its incident count exceeds every other agent's."""
+
+    envs = ("network",)
+    filters = True
+
+    def __call__(self, td):
+        counts = td.get(("agents", "incident_counts"))[..., 0]  # [n, N]
+        others = torch.stack([torch.cat([counts[:, :i], counts[:, i + 1:]], 1).amax(1)
+                              for i in range(counts.shape[1])], 1)
+        nu = torch.where(counts > others, 4.0, 0.0)
+        action = torch.stack([torch.full_like(nu, 0.5), torch.full_like(nu, 0.5), nu], -1)
+        return td.set(("agents", "action"), action)
+
+
+def test_network_map_rule_by_definition():
+    """On a policy that takes over exactly when the agent's own load exceeds its neighbours',
+    the map's take-over threshold is ``k' + 1`` for each neighbours' load ``k'`` (none at the
+    grid's top), for the supervisor free or busy alike (the policy ignores it); under the Human
+    and busy elsewhere with one supervisor the state cannot occur (no threshold); agent 0's
+    neighbours hold the neighbours' load on 3 agents as on 2."""
+    config = MapConfig(loads=4, times=[2.0])
+    for agents in (2, 3):
+        spec = EnvSpec(network=Network(agents=agents, supervisors=1))
+        dmap = network_map(_TakesOverWhenWorse(), spec, config, name="stub")
+        rule = dmap.rule()
+        assert rule["take_back"][0, 0].tolist() == [1, 2, 3, 4, NONE]
+        assert rule["take_back"][0, 1].tolist() == [1, 2, 3, 4, NONE]
+        assert rule["hand_back"][0, 1].tolist() == [NONE] * 5
+        assert torch.isnan(dmap.controls[0, HUMAN, 1]).all()
+        assert not torch.isnan(dmap.controls[0, HUMAN, 0]).any()

@@ -9,7 +9,9 @@ panels a figure compares and what the maps hold fixed written under them.
 * :func:`plot_thresholds`: take-back (or hand-back) thresholds against ``X``, one line per map
   (for instance one per sensitivity configuration), a row per group, a column per time;
 * :func:`plot_shortfall`: the paired objective difference binned by the largest load at which
-  the policies disagree on a path, and the share of decisions on which they disagree, by load.
+  the policies disagree on a path, and the share of decisions on which they disagree, by load;
+* :func:`plot_network_maps`: a network policy's take-over intensity for agent 0 under the AI
+  over its own load and its neighbours' load, a column per map, a row per time.
 """
 
 from __future__ import annotations
@@ -25,9 +27,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from oversight_rl.analysis.maps import CONTROLS, NONE, REGIMES, DelegationMap
+from oversight_rl.analysis.network_maps import NetworkMap
 from oversight_rl.analysis.report import START_LABELS, _save
 from oversight_rl.analysis.shortfall import Shortfall
 from oversight_rl.physics.params import ModelParams
+from oversight_rl.physics.regimes import AI
 
 CONTROL_LABELS = {
     "action": "Human action a",
@@ -220,4 +224,29 @@ def plot_shortfall(shortfalls: Mapping[str, Shortfall], names: tuple[str, str], 
                      "(counts on the bars)", fontsize=10)
     fig.suptitle(f"Where {names[0]} loses value against {names[1]} (common-noise paths)")
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_network_maps(maps: Sequence[NetworkMap], path: Path) -> Path:
+    """Agent 0's switching intensity under the AI, supervisor free, over its own load (x) and
+    its neighbours' load (y); the black line marks the rule's threshold."""
+    times = maps[0].config.times
+    fig, axes = plt.subplots(len(times), len(maps), figsize=(4.6 * len(maps), 3.6 * len(times)),
+                             squeeze=False)
+    n = maps[0].controls.shape[3]
+    edges = _edges(list(range(n)))
+    top = max(float(np.nanmax(m.controls[:, AI, 0, ..., 2].numpy())) for m in maps)
+    for col, dmap in enumerate(maps):
+        for row, time in enumerate(times):
+            ax = axes[row, col]
+            nu = dmap.controls[row, AI, 0, :, :, 2].numpy().T  # [neighbours, own]
+            mesh = ax.pcolormesh(edges, edges, nu, vmin=0.0, vmax=top, cmap="viridis")
+            _likely_boundary(ax, edges, edges, nu > dmap.config.threshold)
+            ax.set_title(f"{dmap.name}\nAI, t = {time:g}, supervisor free", fontsize=9)
+            ax.set(xlabel="own load k (incidents of each type in (t - 1, t])",
+                   ylabel="each neighbour's load k")
+            fig.colorbar(mesh, ax=ax, label="take-over intensity nu of the agent")
+    fig.text(0.5, 0.005, f"N = {maps[0].agents} agents, m = {maps[0].supervisors} supervisor(s); "
+             "every agent at X = x0; line: nu = ln 2 / switch_horizon", ha="center", fontsize=8)
+    fig.tight_layout(rect=(0, 0.02, 1, 1))
     return _save(fig, path)
