@@ -334,3 +334,23 @@ def test_network_map_rule_by_definition():
         assert rule["hand_back"][0, 1].tolist() == [NONE] * 5
         assert torch.isnan(dmap.controls[0, HUMAN, 1]).all()
         assert not torch.isnan(dmap.controls[0, HUMAN, 0]).any()
+
+
+NETWORK_CONFIGS = {  # the network study's seven configurations: (N, coupling, excitation scales)
+    "N2_m1_c0": (2, 0.0, 1.0), "N2_m1_c0.5": (2, 0.5, 1.0), "N4_m1_c0": (4, 0.0, 1.0),
+    "N4_m1_c0.1667": (4, 0.5 / 3, 1.0), "N8_m1_c0": (8, 0.0, 1.0),
+    "N8_m1_c0.0714": (8, 0.5 / 7, 1.0), "N4_m1_c0_het": (4, 0.0, [1, 1, 1, 1.5]),
+}
+
+
+@pytest.mark.parametrize("name", NETWORK_CONFIGS)
+def test_the_network_study_configurations(name):
+    """``experiment=network_study +network=<name>``: network Hawkes-PPO at the paper budget on
+    the configuration's N, m = 1, c = 0.5 / (N - 1) or 0 (the benchmarks' values exactly) and
+    scales, every path saved for the pairing."""
+    agents, coupling, scales = NETWORK_CONFIGS[name]
+    s = check_train_config(_compose(["experiment=network_study", f"+network={name}"]))
+    assert (s.env.agents, s.env.supervisors, s.env.coupling) == (agents, 1, coupling)
+    assert s.env.agent_scales.excitation_scale == scales
+    assert s.algo.name == "network_hawkes_ppo" and s.collector.total_transitions == 15_728_640
+    assert s.eval.save_paths

@@ -27,8 +27,8 @@ from oversight_rl.evaluation.stats import format_cell
 
 HERE = Path(__file__).resolve().parent
 BENCHMARKS = HERE.parent / "benchmarks" / "runs"
-AGAINST = ("index_lambda0.8125", "index_lambda1.625", "index_oracle", "static_oracle",
-           "pure_ai")
+AGAINST = ("index_lambda0.8125", "index_lambda1.625", "index_oracle", "index_own_oracles",
+           "static_oracle", "static", "pure_ai")
 COLUMNS = ["config", "agents", "supervisors", "coupling", "contrast", "start", "mean", "ci_low",
            "ci_high"]
 STARTS = {"ai_start": "all AI", "human_start": "supervised"}
@@ -37,7 +37,9 @@ STARTS = {"ai_start": "all AI", "human_start": "supervised"}
 def config_of(run: Path) -> tuple[str, int, int, float]:
     env = OmegaConf.load(run / ".hydra" / "config.yaml").env
     coupling = float(env.coupling)
-    return (f"N{env.agents}_m{env.supervisors}_c{round(coupling, 4):g}", int(env.agents),
+    scales = OmegaConf.to_container(env.agent_scales)["excitation_scale"]
+    het = "_het" if isinstance(scales, list) and any(float(x) != 1.0 for x in scales) else ""
+    return (f"N{env.agents}_m{env.supervisors}_c{round(coupling, 4):g}{het}", int(env.agents),
             int(env.supervisors), coupling)
 
 

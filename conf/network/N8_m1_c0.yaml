@@ -1,0 +1,6 @@
+# @package env
+# Network configuration N8_m1_c0 (docs/model.md section 11.10): 8 identical agents, one supervisor, coupling 0 on the complete graph.
+agents: 8
+supervisors: 1
+coupling: 0.0
+graph: complete
