@@ -115,8 +115,9 @@ def test_train_help_lists_only_the_groups_and_options_of_train(tmp_path):
     done = _run("train", ["--help"], tmp_path)
     assert done.returncode == 0, done.stderr
     groups = done.stdout.split("== Config ==")[0]
-    assert "algo: ct_ddpg, ddpg, hawkes_ct_ddpg, hawkes_ddpg, hawkes_ppo, hawkes_sac, ppo, sac" \
-        in groups
+    assert ("algo: ct_ddpg, ct_ddpg_anchored, ddpg, hawkes_ct_ddpg, hawkes_ct_ddpg_anchored, "
+            "hawkes_ddpg, hawkes_ippo, hawkes_mappo, hawkes_ppo, hawkes_sac, ippo, mappo, "
+            "network_hawkes_ppo, ppo, sac") in groups
     for absent in ("_schema", "schema/", "benchmark:", "policy:", "solve:"):
         assert absent not in groups, absent
 

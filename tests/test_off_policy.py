@@ -528,7 +528,8 @@ def test_bad_off_policy_config_names_the_field(config, kwargs, field):
 
 def test_unknown_learner_is_refused():
     """``make_learner`` refuses an unknown ``algo.learner`` and says which are allowed."""
-    allowed = r"algo.learner='nope' is unknown; allowed: \['ct_ddpg', 'ddpg', 'ppo', 'sac'\]"
+    allowed = (r"algo.learner='nope' is unknown; allowed: \['ct_ddpg', 'ddpg', 'marl_ppo', "
+               r"'network_ppo', 'ppo', 'sac'\]")
     with pytest.raises(ValueError, match=allowed):
         make_learner({"learner": "nope"}, {}, OBS, HIGH)
 

@@ -1,10 +1,11 @@
 """End-to-end wiring of every learner of the registry: what the collected batch carries into
 the loss.
 
-Each learner of :data:`oversight_rl.algorithms.LEARNERS` (a new one is covered without editing
-this file) trains for a few rounds through the trainer's own pieces (:func:`build`: the env,
-the learner, the :class:`RolloutCollector`, and the trainer's loop, which calls
-``before_collect``, ``rollout`` and ``update``; the learner's replay or segment replay
+Each single-agent learner of :data:`oversight_rl.algorithms.LEARNERS` (a new one is covered
+without editing this file; the network learners' rewards and episode ends at the loss are
+tests/test_network_learner.py's) trains for a few rounds through the trainer's own pieces
+(:func:`build`: the env, the learner, the :class:`RolloutCollector`, and the trainer's loop,
+which calls ``before_collect``, ``rollout`` and ``update``; the learner's replay or segment replay
 inside it) on an env of 4 decisions per episode (``env.params.horizon=0.2``), so that most
 batches hold episode ends. Two records are kept:
 
@@ -262,7 +263,10 @@ def _check_truth(truth: Truth) -> None:
 
 
 # ---------------------------------------------------------------------------------- the test
-@pytest.mark.parametrize("learner", sorted(LEARNERS))
+SINGLE = sorted(name for name, (_, cls) in LEARNERS.items() if "single" in cls.envs)
+
+
+@pytest.mark.parametrize("learner", SINGLE)
 def test_the_loss_receives_the_collected_episode_ends_regimes_and_rewards(
     learner, record, tmp_path
 ):
