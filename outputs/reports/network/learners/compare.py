@@ -35,7 +35,8 @@ STARTS = {"ai_start": "all AI", "human_start": "supervised"}
 
 
 def config_of(run: Path) -> tuple[str, int, int, float]:
-    env = OmegaConf.load(run / ".hydra" / "config.yaml").env
+    hydra = run / ".hydra" / "config.yaml"  # a run folder; a committed report: config.yaml
+    env = OmegaConf.load(hydra if hydra.is_file() else run / "config.yaml").env
     coupling = float(env.coupling)
     scales = OmegaConf.to_container(env.agent_scales)["excitation_scale"]
     het = "_het" if isinstance(scales, list) and any(float(x) != 1.0 for x in scales) else ""
@@ -68,6 +69,9 @@ def main(runs: list[Path]) -> None:
                 continue
             cells = []
             for start in STARTS:
+                if start not in json.loads((folder / "summary.json").read_text()):
+                    cells.append("n/a")  # pure AI has no supervised start
+                    continue
                 c = paired_runs(run, folder, start)
                 rows.append({"config": config, "agents": agents, "supervisors": supervisors,
                              "coupling": coupling, "contrast": f"learned - {other}",
