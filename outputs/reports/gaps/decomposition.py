@@ -115,7 +115,8 @@ def main() -> None:
         writer.writeheader()
         writer.writerows(rows)
     pairs = [("Rule", "Oracle"), ("Rule", "Hawkes-PPO"), ("Rule", "Hawkes-SAC"),
-             (full.label, "Oracle"), (full.label, "Hawkes-PPO")]
+             (full.label, "Oracle"), (full.label, "Hawkes-PPO"),
+             ("Hawkes-CT-DDPG-anchored", "Hawkes-CT-DDPG"), ("CT-DDPG-anchored", "CT-DDPG")]
     contrasts = [(f"{x} - {y}", paired_contrast(records[x], records[y])) for x, y in pairs]
     table(rows, walls, time.perf_counter() - began, contrasts)
     figure(rows)
