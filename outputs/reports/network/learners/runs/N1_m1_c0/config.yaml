@@ -1,0 +1,144 @@
+env:
+  params:
+    horizon: 8.0
+    decision_interval: 0.05
+    microstep: 0.01
+    x0: 0.0
+    r0: 0.0
+    action_max: 1.0
+    effort_max: 1.0
+    switch_rate_max: 4.0
+    ai_effort: 0.01
+    delta: 0.18
+    sigma0: 0.16
+    sigma1: 0.04
+    gamma0: 0.1
+    gamma1: 1.1
+    running_linear: 0.1
+    running_tanh: 0.05
+    terminal_linear: 1.2
+    terminal_tanh: 0.6
+    tanh_center: 1.0
+    human_fixed_cost: 3.25
+    human_action_cost: 0.75
+    human_effort_cost: 1.25
+    ai_fixed_cost: 1.5
+    qv_penalty: 50.0
+    switch_rate_cost: 0.3
+    switch_fee: 0.2
+    baseline_state: 0.35
+    baseline_action: 0.25
+    excitation_ss: 0.4
+    excitation_sa: 0.1
+    excitation_as: 0.1
+    excitation_aa: 0.4
+    kernel_rho: 2.0
+    kernel_beta: 1.5
+    kernel_fit_step: 0.05
+    kernel: mixture
+    history_capacity: 64
+    state_mark_low: 0.1
+    state_mark_high: 0.45
+    action_mark_low: 0.35
+    action_mark_high: 0.85
+    error_reversion: 2.0
+    error_vol_scale: 2.0
+    error_vol_base: 0.0125
+    error_vol_gain: 0.0775
+    error_vol_half: 0.75
+    n_filters: 20
+    filter_rate_step: 0.25
+    incident_thinning_bound: 32.0
+    switch_thinning_bound: 4.0
+    candidate_capacity: 10
+    excitation_scale: 1.0
+    human_cost_scale: 1.0
+    switch_fee_scale: 1.0
+    allow_explosive: false
+  dtype: float32
+  device: cpu
+  max_reported_incidents: 8
+  microstep: eager
+  agents: 1
+  supervisors: 1
+  coupling: 0.0
+  graph: complete
+  agent_scales:
+    excitation_scale: 1.0
+    human_cost_scale: 1.0
+    switch_fee_scale: 1.0
+    mu_scale: 1.0
+  observation: public
+eval:
+  paths: 4096
+  seed: 2024
+  starts:
+  - ai_start
+  - human_start
+  progress: false
+  max_invalid_fraction: 0.0
+  save_paths: true
+  dev_paths: 1024
+  dev_seed: 1
+  dev_interval: 786432
+algo:
+  name: network_hawkes_ppo
+  label: Network-Hawkes-PPO
+  learner: network_ppo
+  filters: true
+  reward_scale: 50.0
+  rollout_decisions: 32
+  minibatch_size: 4096
+  actor_lr: 0.0003
+  critic_lr: 0.0005
+  lr_decay_start: 3932160
+  lr_decay_end: 11796480
+  lr_final_factor: 0.1
+  clip_epsilon: 0.2
+  entropy_coeff: 0.003
+  critic_coeff: 0.5
+  gamma: 1.0
+  lmbda: 0.95
+  standardize_advantage: true
+  epochs: 4
+  actor_max_grad_norm: 1.0
+  critic_max_grad_norm: 5.0
+model:
+  hidden:
+  - 128
+  - 128
+  activation: silu
+  hidden_gain: 1.4142135623730951
+  actor_output_gain: 0.01
+  value_output_gain: 1.0
+  log_std_init: -0.7
+  log_std_min: -5.0
+  log_std_max: 1.0
+  action_init: 0.5
+  effort_init: 0.5
+  switch_rate_init: 0.1
+collector:
+  envs: 1024
+  total_transitions: 15728640
+logger:
+  backend: csv
+  project: oversight_rl
+  mode: offline
+  entity: null
+  group: null
+  tags: []
+report:
+  figures: true
+  benchmarks:
+  - pure_ai
+  compare: []
+  path_start: ai_start
+  path_candidates: 64
+seed: 0
+resume: null
+stop_after_transitions: null
+checkpoint_interval: 786432
+log_episodes: 1
+progress: false
+threads: 1
+kernel_threads: null
