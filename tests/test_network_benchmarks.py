@@ -276,7 +276,8 @@ def test_evaluate_on_a_network_writes_its_summary(tmp_path):
 @pytest.mark.parametrize(("overrides", "message"), [
     (["policy=index"], r"^policy\.oracle is not set; allowed: a solve folder"),
     (["policy=constant"], (r"is a single-agent policy; allowed on a network of agents=4: a "
-                           r"network policy \(policy=pure_ai, static, index\)")),
+                           r"network policy \(policy=pure_ai, static, index, or a network "
+                           r"learner's checkpoint: algo=network_hawkes_ppo\)")),
     (["policy=dgm", f"policy.run_dir={ORACLE}"], r"is a single-agent policy"),
     (["policy=index", f"policy.oracle={ORACLE_125}", "env.params.excitation_scale=1.5"],
      r"other parameters than agent 0's: excitation_scale=1.5 \(oracle: 1.0\)"),

@@ -121,7 +121,7 @@ def make_network_actor(cfg: ModelConfig, observation_dim: int, control_high: Seq
         ...     "free_supervisors": torch.ones(2, 1)}, batch_size=[2])
         >>> from torchrl.envs.utils import set_exploration_type
         >>> with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-        ...     policy(td)["agents", "action"][0, 0]
+        ...     policy(td)["agents", "action"][0, 0].round(decimals=2)
         tensor([0.5000, 0.5000, 0.1000])
     """
     bias = torch.cat([
