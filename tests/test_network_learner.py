@@ -56,16 +56,21 @@ def _compose(overrides: list[str]):
         return compose(config_name="train", overrides=overrides)
 
 
-def _learner(seed: int = 0) -> NetworkPPO:
-    """A network learner whose parameters are moved off their initialisation (the actor's
-    output layer starts near zero, which would make every comparison below loose)."""
-    torch.manual_seed(seed)
-    learner = NetworkPPO(PPOConfig(learner="network_ppo"), ModelConfig(hidden=[16, 16]), 46, HIGH)
+def _moved(learner, seed: int):
+    """``learner`` with every actor and critic parameter moved off its initialisation (the
+    actor's output layer starts near zero, which would make every comparison below loose)."""
     g = torch.Generator().manual_seed(seed + 1)
     with torch.no_grad():
         for p in [*learner.actor.parameters(), *learner.critic.parameters()]:
             p.add_(0.3 * torch.randn(p.shape, generator=g))
     return learner
+
+
+def _learner(seed: int = 0) -> NetworkPPO:
+    """A small network learner, moved off its start."""
+    torch.manual_seed(seed)
+    return _moved(NetworkPPO(PPOConfig(learner="network_ppo"), ModelConfig(hidden=[16, 16]), 46,
+                             HIGH), seed)
 
 
 def _state(seed: int = 2, paths: int = 5) -> TensorDict:
@@ -244,13 +249,8 @@ def test_a_network_run_stops_on_sigterm_resumes_and_is_refused_by_single_agent_c
 def _marl(critic: str, seed: int = 0) -> MARLPPO:
     """MAPPO (``centralised``) or IPPO (``local``) on ``N`` agents, moved off its start."""
     torch.manual_seed(seed)
-    learner = MARLPPO(MARLPPOConfig(critic=critic), ModelConfig(hidden=[16, 16]), 46, HIGH,
-                      agents=N)
-    g = torch.Generator().manual_seed(seed + 1)
-    with torch.no_grad():
-        for p in [*learner.actor.parameters(), *learner.critic.parameters()]:
-            p.add_(0.3 * torch.randn(p.shape, generator=g))
-    return learner
+    return _moved(MARLPPO(MARLPPOConfig(critic=critic), ModelConfig(hidden=[16, 16]), 46, HIGH,
+                          agents=N), seed)
 
 
 @pytest.mark.parametrize("critic", ["centralised", "local"])

@@ -79,7 +79,7 @@ def network_states(spec: EnvSpec, config: MapConfig, loads: LoadStates, time: fl
     single = dataclasses.replace(config, qualities=[spec.params.x0])
     own = map_states(spec, single, loads, time, regime)  # [K]
     neighbour = map_states(spec, single, loads, time, AI)
-    busy_one = map_states(spec, single, loads, time, HUMAN if busy else AI)
+    busy_one = map_states(spec, single, loads, time, HUMAN) if busy else neighbour
     n = len(loads.ages)
     rows_own = own[torch.arange(n).repeat_interleave(n)]
     rows_nbr = torch.arange(n).repeat(n)
